@@ -1,0 +1,159 @@
+"""One resolved config -> model, controller, rollout and scoring, wired once.
+
+:class:`Experiment` is the thin shell shared by ``sweep``, ``simulate``, ``bench`` and the
+notebooks. Its :meth:`fitness` is a pure function of a batch of free parameter vectors
+``theta (B, n_free)`` (jit-traceable, so the optimiser can jit ask -> rollout -> score ->
+tell as one generation).
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import model as mdl
+from . import objectives, sim
+from .config import SWEEPS_DIR, ConfigError
+from .params import ParamSpec
+from .reference import Reference, load_default_reference
+from .types import JOINT_NAMES, MUSCLE_NAMES
+
+
+def make_controller_from_config(cfg: dict):
+    """Controller named by ``controller.arch`` with ``controller.options`` and the MLR table."""
+    arch = cfg["controller"]["arch"]
+    dt = cfg["sim"]["control_dt"]
+    opts = dict(cfg["controller"]["options"])
+    if arch == "openloop":
+        from .openloop import OpenLoopController
+        if opts:
+            raise ConfigError(f"controller.options: openloop takes none, got {sorted(opts)}")
+        return OpenLoopController(dt=dt)
+    if arch == "reflex":
+        from .reflex import DEFAULT_DELAYS, ReflexController
+        delays = opts.pop("delays", True)
+        if opts:
+            raise ConfigError(f"controller.options: reflex takes only 'delays', got {sorted(opts)}")
+        return ReflexController(dt=dt, delays=tuple(DEFAULT_DELAYS.items()) if delays else None)
+    from .mlr import MLRConfig
+    from .network import make_controller
+    try:
+        mlr = MLRConfig.from_dict(cfg["mlr"]["schedules"])
+    except ValueError as e:
+        raise ConfigError(f"mlr.schedules: {e}") from None
+    sigma = cfg["mlr"]["sigma_s"]
+    try:
+        return make_controller(arch, dt=dt, mlr=mlr, sigma_s=sigma if sigma > 0 else None, **opts)
+    except TypeError as e:
+        raise ConfigError(f"controller.options for {arch}: {e}") from None
+
+
+def xcorr_signal_names(cfg: dict, reference: Reference) -> tuple[str, ...]:
+    names = list(JOINT_NAMES)
+    if cfg["objective"]["signals"] == "joints+emg":
+        names += [f"emg.{m}" for m in MUSCLE_NAMES if f"emg.{m}" in reference.signal_names]
+    return tuple(names)
+
+
+@dataclass(frozen=True, eq=False)
+class Experiment:
+    cfg: dict
+    gm: mdl.GaitModel
+    ctrl: object
+    spec: ParamSpec            # controller spec with the config's free/fixed choice
+    sim_cfg: sim.SimConfig
+    reference: Reference
+    signals: tuple[str, ...]
+    periods: np.ndarray
+
+    # -- parameters -----------------------------------------------------------------------
+    def expand(self, theta):
+        """Free vectors (..., n_free) -> full controller vectors (..., n_all)."""
+        return self.spec.expand(theta)
+
+    def shipped_params_path(self) -> Path:
+        return SWEEPS_DIR / "params" / f"{self.cfg['name']}.json"
+
+    def initial_theta(self) -> np.ndarray:
+        """Shipped best-known parameters for this config if present, else the defaults."""
+        p = self.shipped_params_path()
+        return self.spec.load(p) if p.is_file() else self.spec.defaults(free_only=True)
+
+    # -- rollout and scoring ----------------------------------------------------------------
+    def rollout(self, theta):
+        """Batched rollout (jit + vmap; pure). theta: (B, n_free)."""
+        P = self.expand(jnp.asarray(theta, jnp.float32))
+        return jax.vmap(functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg))(P)
+
+    def score(self, res: sim.RolloutResult, smooth_temperature: float | None = None):
+        """(fitness (B,), terms dict of (B,)). Failed candidates get NaN fitness (the
+        optimiser gives them its worst value)."""
+        o = self.cfg["objective"]
+        xkw = dict(signals=self.signals, periods=tuple(float(x) for x in self.periods),
+                   n_shifts=o["n_shifts"], skip_s=o["skip_s"])
+        if smooth_temperature is not None:
+            xkw["smooth_temperature"] = smooth_temperature
+        fit, terms = objectives.evaluate(
+            res.traj, dict(o["weights"]), reference=self.reference, target_speed=o["target_speed"],
+            dt=self.sim_cfg.record_dt, xcorr_kw=xkw, fail_fitness=jnp.nan)
+        failed = res.metrics.failed
+        terms = dict(terms, failed=failed.astype(jnp.float32))
+        return jnp.where(failed, jnp.nan, fit), terms
+
+    def fitness(self, theta):
+        """theta (B, n_free) -> fitness (B,), higher is better, NaN = failed."""
+        return self.score(self.rollout(theta))[0]
+
+    @functools.cached_property
+    def evaluate_jit(self):
+        """Jitted theta (B, n_free) -> (RolloutResult, fitness, terms)."""
+        def f(theta):
+            res = self.rollout(theta)
+            fit, terms = self.score(res)
+            return res, fit, terms
+        return jax.jit(f)
+
+
+def build_experiment(cfg: dict) -> Experiment:
+    """Resolve every part of a validated config (see :mod:`mjxgait.config`)."""
+    s, h = cfg["sim"], cfg["harness"]
+    try:
+        gm = mdl.load_model(cfg["model"], timestep=s["timestep"] or None,
+                            iterations=s["iterations"] or None, ls_iterations=s["ls_iterations"] or None)
+    except FileNotFoundError as e:
+        raise ConfigError(str(e)) from None
+    harness = mdl.HarnessConfig(enabled=h["enabled"], k=h["k"], rest_length=h["rest_length"],
+                                anchor_height=h["anchor_height"], damping=h["damping"])
+    sim_cfg = sim.SimConfig(duration_s=cfg["duration_s"], control_dt=s["control_dt"],
+                            record_dt=s["record_dt"], fall_height=s["fall_height"],
+                            max_trunk_lean=s["max_trunk_lean"], init_speed=s["init_speed"],
+                            harness=harness)
+    try:
+        sim_cfg.counts(gm.timestep)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    ctrl = make_controller_from_config(cfg)
+    spec = ctrl.spec
+    try:
+        if cfg["controller"]["fixed"]:
+            spec = spec.with_fixed(cfg["controller"]["fixed"])
+        if cfg["controller"]["free"]:
+            spec = spec.with_fixed(cfg["controller"]["free"], fixed=False)
+    except ValueError as e:
+        raise ConfigError(f"controller.fixed/free: {e}") from None
+    if spec.n_free == 0:
+        raise ConfigError("no free parameters left to optimise")
+    o = cfg["objective"]
+    if not o["period_min"] < o["period_max"]:
+        raise ConfigError("objective.period_min must be < objective.period_max")
+    unknown = set(o["weights"]) - set(objectives.TERMS)
+    if unknown:
+        raise ConfigError(f"objective.weights: unknown terms {sorted(unknown)}; known: {list(objectives.TERMS)}")
+    reference = load_default_reference()
+    signals = xcorr_signal_names(cfg, reference)
+    periods = np.linspace(o["period_min"], o["period_max"], o["n_periods"]).astype(np.float32)
+    return Experiment(cfg, gm, ctrl, spec, sim_cfg, reference.select(list(signals)), signals, periods)

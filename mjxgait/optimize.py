@@ -1,0 +1,485 @@
+"""Optimiser core: bounded CMA-ES (evosax) with restarts and checkpoints, then gradient refinement (optax).
+
+Conventions
+- ``theta``: free parameter vector ``(n_free,)`` inside the box ``[lower, upper]`` of a
+  :class:`~mjxgait.params.ParamSpec`. The optimisers work on an unbounded ``z`` with
+  ``theta = lower + (upper - lower) * sigmoid(z)`` (:func:`to_bounded`), so every candidate
+  respects the bounds by construction. ``sigma_init`` is in z units: near the box centre
+  ``d theta / d z = (upper - lower) / 4``, so ``sigma_init = 0.5`` spreads ~1/8 of the range.
+- Fitness: **higher is better** (thesis objectives are converted by the caller).
+  evosax minimises, so it is told ``-fitness``. ``fitness_fn(theta (pop, n_free)) -> (pop,)``
+  or ``-> (fitness (pop,), failed (pop,) bool)``. NaN/inf or ``failed`` marks a failed
+  candidate: it gets the worst *finite* fitness of its generation (ranked last by CMA-ES) and
+  can never become the best. A generation in which every candidate fails leaves the CMA
+  state untouched (only the PRNG key advances).
+- Restarts (:class:`CMAConfig`): after a generation, if ``sigma < tol_sigma`` (collapse) or the
+  best of the current restart has not improved by more than ``tol_fun`` for
+  ``stall_generations`` generations, CMA-ES restarts (at most ``restarts`` times) from
+  ``restart_from`` with a fresh ``sigma_init``; ``restart_mode="ipop"`` doubles the
+  population (Auger & Hansen 2005; one new compile per population size), ``"same"`` keeps it.
+  The best-so-far is carried across restarts.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from evosax.algorithms import CMA_ES, Sep_CMA_ES
+
+from mjxgait.params import ParamSpec
+
+HISTORY_COLUMNS = ("generation", "best", "mean", "n_failed", "sigma", "wall_s",
+                   "best_so_far", "restart", "population")
+
+
+# -- bounds by transform ------------------------------------------------------------------
+def to_bounded(z, lower, upper):
+    """Unbounded ``z (..., n)`` -> ``theta = lower + (upper - lower) * sigmoid(z)``, clipped
+    into ``[lower, upper]`` against float32 rounding. ``lower == upper`` gives ``lower``."""
+    lower, upper = jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32)
+    theta = lower + (upper - lower) * jax.nn.sigmoid(jnp.asarray(z, jnp.float32))
+    return jnp.clip(theta, lower, upper)
+
+
+def to_unbounded(theta, lower, upper, eps: float = 1e-6):
+    """Inverse of :func:`to_bounded`: ``logit((theta - lower) / (upper - lower))``, the
+    normalised position clipped to ``[eps, 1 - eps]`` (a bound maps to ~±13.8 for 1e-6)."""
+    lower, upper = jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32)
+    width = upper - lower
+    u = jnp.where(width > 0, (jnp.asarray(theta, jnp.float32) - lower) / jnp.where(width > 0, width, 1.0), 0.5)
+    u = jnp.clip(u, eps, 1.0 - eps)
+    return jnp.log(u) - jnp.log1p(-u)
+
+
+# -- configuration and state ----------------------------------------------------------------
+@dataclass(frozen=True)
+class CMAConfig:
+    """CMA-ES settings (hashable). ``stall_generations=None`` -> ``10 + ceil(30 n / population)``
+    (Hansen's TolHistFun horizon). ``init_margin``: the initial mean's normalised position is
+    clipped into ``[m, 1 - m]`` so a default on a bound still lets the search move.
+    ``chunk``: evaluate the population in blocks of this many candidates with ``lax.map``
+    (bounded memory); None = all at once. evosax's recombination weights are the fixed log
+    weights over the best half, so no elite-ratio knob is exposed."""
+
+    population: int = 32
+    generations: int = 100
+    sigma_init: float = 0.5
+    strategy: str = "cma"            # "cma" | "sep_cma"
+    restarts: int = 0                # maximum number of restarts
+    restart_mode: str = "ipop"       # "ipop" (double population) | "same"
+    restart_from: str = "init"       # "init" (initial mean) | "best" | "random" (uniform in box)
+    max_population: int | None = None
+    seed: int = 0
+    tol_sigma: float = 1e-6
+    tol_fun: float = 1e-9
+    stall_generations: int | None = None
+    init_margin: float = 0.02
+    chunk: int | None = None
+    target: float | None = None      # stop once best_so_far >= target
+
+    def __post_init__(self):
+        if self.strategy not in ("cma", "sep_cma"):
+            raise ValueError(f"CMAConfig.strategy must be 'cma' or 'sep_cma', got {self.strategy!r}")
+        if self.restart_mode not in ("ipop", "same"):
+            raise ValueError(f"CMAConfig.restart_mode must be 'ipop' or 'same', got {self.restart_mode!r}")
+        if self.restart_from not in ("init", "best", "random"):
+            raise ValueError(f"CMAConfig.restart_from must be init|best|random, got {self.restart_from!r}")
+        if self.population < 4 or self.generations < 0 or self.restarts < 0:
+            raise ValueError("CMAConfig: need population >= 4, generations >= 0, restarts >= 0")
+        if not (self.sigma_init > 0 and 0 <= self.init_margin < 0.5):
+            raise ValueError("CMAConfig: need sigma_init > 0 and 0 <= init_margin < 0.5")
+        if self.chunk is not None and self.chunk < 1:
+            raise ValueError("CMAConfig.chunk must be >= 1 or None")
+
+    def stall_horizon(self, n_free: int, population: int) -> int:
+        if self.stall_generations is not None:
+            return int(self.stall_generations)
+        return 10 + math.ceil(30 * n_free / population)
+
+    def fingerprint(self) -> dict:
+        """Fields that must match for a resume (run length, target and chunking may change)."""
+        return {k: v for k, v in asdict(self).items() if k not in ("generations", "target", "chunk")}
+
+
+class OptState(NamedTuple):
+    """Optimiser state (a pytree). ``es``: evosax state in z space; ``best_theta (n_free,)``
+    bounded best over the whole run (NaN before any success); ``best_fitness ()`` (-inf)."""
+
+    es: Any
+    best_theta: jax.Array
+    best_fitness: jax.Array
+
+
+class GenStats(NamedTuple):
+    """Per-generation summary. ``best``: max finite fitness this generation (-inf if all
+    failed); ``mean``: mean of the finite fitnesses (NaN if none); ``n_failed``; ``best_theta``
+    ``(n_free,)`` / ``best_fitness``: best so far (bounded); ``sigma``: CMA step size (z units);
+    ``center (n_free,)``: distribution mean mapped into the box."""
+
+    best: jax.Array
+    mean: jax.Array
+    n_failed: jax.Array
+    best_theta: jax.Array
+    best_fitness: jax.Array
+    sigma: jax.Array
+    center: jax.Array
+
+
+def _strategy(cfg: CMAConfig, n: int, population: int):
+    cls = CMA_ES if cfg.strategy == "cma" else Sep_CMA_ES
+    es = cls(population_size=int(population), solution=jnp.zeros((n,), jnp.float32))
+    return es, es.default_params.replace(std_init=jnp.asarray(cfg.sigma_init, jnp.float32))
+
+
+def _strong(tree):
+    """Round-trip through numpy so every leaf is a strongly typed array (a restored checkpoint
+    then has the same abstract signature as a fresh state: no retrace, identical numerics)."""
+    return jax.tree.map(lambda x: jnp.asarray(np.asarray(x)), tree)
+
+
+def init_state(spec: ParamSpec, cfg: CMAConfig, *, theta0=None, population: int | None = None,
+               best: tuple | None = None) -> OptState:
+    """Fresh CMA state with mean ``theta0`` (default: the spec's free defaults), clipped into
+    the ``init_margin`` box. ``best=(theta, fitness)`` carries a best-so-far over a restart."""
+    lo, hi = spec.lower(), spec.upper()
+    theta0 = spec.defaults(free_only=True) if theta0 is None else np.asarray(theta0, np.float32)
+    m = cfg.init_margin
+    theta0 = np.clip(theta0, lo + m * (hi - lo), hi - m * (hi - lo))
+    es, params = _strategy(cfg, spec.n_free, population or cfg.population)
+    es_state = es.init(jax.random.PRNGKey(0), to_unbounded(theta0, lo, hi), params)  # key unused by CMA init
+    if best is None:
+        best = (np.full(spec.n_free, np.nan, np.float32), np.float32(-np.inf))
+    return _strong(OptState(es_state, jnp.asarray(best[0], jnp.float32), jnp.asarray(best[1], jnp.float32)))
+
+
+def _evaluate(fitness_fn, theta, chunk, per_candidate):
+    """fitness (pop,) float32 and failed (pop,) bool, optionally chunked with lax.map."""
+    pop = theta.shape[0]
+    if per_candidate:
+        out = jax.lax.map(fitness_fn, theta, batch_size=chunk) if chunk else jax.vmap(fitness_fn)(theta)
+    elif chunk and chunk < pop:
+        n_blocks = -(-pop // chunk)
+        pad = n_blocks * chunk - pop
+        padded = jnp.concatenate([theta, jnp.repeat(theta[-1:], pad, axis=0)]) if pad else theta
+        out = jax.lax.map(fitness_fn, padded.reshape(n_blocks, chunk, -1))
+        out = jax.tree.map(lambda a: a.reshape((n_blocks * chunk,) + a.shape[2:])[:pop], out)
+    else:
+        out = fitness_fn(theta)
+    fit, failed = out if isinstance(out, tuple) else (out, jnp.zeros((pop,), bool))
+    fit = jnp.asarray(fit, jnp.float32).reshape(pop)
+    failed = jnp.asarray(failed, bool).reshape(pop) | ~jnp.isfinite(fit)
+    return fit, failed
+
+
+def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
+                    population: int | None = None, per_candidate: bool = False):
+    """Jitted ``generation(opt_state, key) -> (opt_state, GenStats)``: ask -> fitness -> tell.
+
+    ``fitness_fn`` maps ``theta (pop, n_free)`` (or ``(n_free,)`` if ``per_candidate``) to
+    fitness (higher = better), optionally with a failed mask (module docstring). Population
+    defaults to ``cfg.population``; the state must come from :func:`init_state` with the same.
+    """
+    pop = int(population or cfg.population)
+    es, params = _strategy(cfg, spec.n_free, pop)
+    lo, hi = jnp.asarray(spec.lower()), jnp.asarray(spec.upper())
+
+    def generation(state: OptState, key):
+        k_ask, k_tell = jax.random.split(key)
+        z, es_asked = es.ask(k_ask, state.es, params)
+        theta = to_bounded(z, lo, hi)
+        fit, failed = _evaluate(fitness_fn, theta, cfg.chunk, per_candidate)
+        ok = ~failed
+        any_ok = jnp.any(ok)
+        worst = jnp.min(jnp.where(ok, fit, jnp.inf))
+        clean = jnp.where(ok, fit, jnp.where(any_ok, worst, 0.0))
+        es_told, _ = es.tell(k_tell, z, -clean, es_asked, params)      # evosax minimises
+        es_new = jax.tree.map(lambda new, old: jnp.where(any_ok, new, old), es_told, state.es)
+        masked = jnp.where(ok, fit, -jnp.inf)
+        i = jnp.argmax(masked)
+        better = masked[i] > state.best_fitness
+        best_theta = jnp.where(better, theta[i], state.best_theta)
+        best_fit = jnp.where(better, masked[i], state.best_fitness)
+        n_ok = jnp.sum(ok)
+        mean = jnp.where(any_ok, jnp.sum(jnp.where(ok, fit, 0.0)) / jnp.maximum(n_ok, 1), jnp.nan)
+        stats = GenStats(masked[i], mean, jnp.sum(failed).astype(jnp.int32), best_theta, best_fit,
+                         es_new.std, to_bounded(es_new.mean, lo, hi))
+        return OptState(es_new, best_theta, best_fit), stats
+
+    fn = jax.jit(generation)
+    fn.population = pop
+    return fn
+
+
+# -- checkpoints ------------------------------------------------------------------------------
+def save_checkpoint(path, state: OptState, key, meta: dict, history: np.ndarray) -> Path:
+    """Write state leaves, PRNG key, driver counters (``meta``) and history atomically (npz)."""
+    path = Path(path)
+    leaves = jax.tree.leaves(state)
+    arrays = {f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}
+    arrays.update(key=np.asarray(key), history=np.asarray(history, np.float64).reshape(-1, len(HISTORY_COLUMNS)),
+                  meta=np.array(json.dumps(meta)))
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path, template: OptState):
+    """Read a checkpoint written by :func:`save_checkpoint` into the structure of ``template``."""
+    with np.load(path) as f:
+        meta = json.loads(str(f["meta"]))
+        tmpl, treedef = jax.tree.flatten(template)
+        leaves = [f[f"leaf_{i}"] for i in range(len(tmpl))]
+        for a, b in zip(leaves, tmpl):
+            if a.shape != b.shape or a.dtype != b.dtype:
+                raise ValueError(f"checkpoint {path} does not match the optimiser state "
+                                 f"({a.shape} {a.dtype} vs {b.shape} {b.dtype})")
+        state = jax.tree.unflatten(treedef, [jnp.asarray(x) for x in leaves])
+        return state, jnp.asarray(f["key"]), meta, np.array(f["history"])
+
+
+# -- driver -------------------------------------------------------------------------------------
+class CMAResult(NamedTuple):
+    """``best_theta (n_free,)`` bounded; ``best_params`` named (all params); ``history``
+    ``(generations, len(HISTORY_COLUMNS))`` rows as in history.csv; ``state`` final OptState."""
+
+    best_theta: np.ndarray
+    best_fitness: float
+    best_params: dict
+    history: np.ndarray
+    generations: int
+    restarts: int
+    population: int
+    evaluations: int
+    wall_s: float
+    stop_reason: str
+    state: OptState
+
+
+def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=None,
+              checkpoint_every: int = 10, resume: bool | str = False, callback=None,
+              progress: bool = True, theta0=None, per_candidate: bool = False) -> CMAResult:
+    """Run CMA-ES for ``cfg.generations`` generations (one jitted call each).
+
+    With ``out_dir``: ``history.csv`` (HISTORY_COLUMNS; ``wall_s`` cumulative, including time
+    before a resume), ``checkpoint.npz`` every ``checkpoint_every`` generations and at the end,
+    ``best_params.json``. ``resume=True`` continues from ``out_dir/checkpoint.npz``
+    bit-identically to an uninterrupted run (``"auto"``: only if it exists). ``callback(gen,
+    stats, state)`` after each generation (``gen`` = generations done); returning True stops.
+    """
+    n = spec.n_free
+    out = Path(out_dir) if out_dir is not None else None
+    ckpt = out / "checkpoint.npz" if out is not None else None
+    gens = {}
+
+    def gen_fn(pop):
+        if pop not in gens:
+            gens[pop] = make_generation(fitness_fn, spec, cfg, population=pop, per_candidate=per_candidate)
+        return gens[pop]
+
+    base_mean = spec.defaults(free_only=True) if theta0 is None else np.asarray(theta0, np.float32)
+    meta = dict(generation=0, restart=0, population=cfg.population, local_best=-math.inf, stall=0,
+                wall_s=0.0, evaluations=0, config=cfg.fingerprint(), n_free=n,
+                free_names=list(spec.free_names), base_mean=[float(x) for x in base_mean])
+    history = np.zeros((0, len(HISTORY_COLUMNS)))
+    if resume and (out is None or (resume is True and not ckpt.is_file())):
+        raise FileNotFoundError(f"resume requested but no checkpoint at {ckpt}")
+    if resume and ckpt.is_file():
+        with np.load(ckpt) as f:
+            saved = json.loads(str(f["meta"]))
+        if saved["config"] != cfg.fingerprint() or saved["free_names"] != list(spec.free_names):
+            raise ValueError(f"checkpoint {ckpt} was written with another config/spec: {saved['config']}")
+        state, key, meta, history = load_checkpoint(ckpt, init_state(spec, cfg, population=saved["population"]))
+        base_mean = np.asarray(meta["base_mean"], np.float32)      # restarts "from init" use the original mean
+    else:
+        state, key = init_state(spec, cfg, theta0=base_mean), jax.random.PRNGKey(cfg.seed)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "history.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(HISTORY_COLUMNS)
+            w.writerows([_fmt_row(r) for r in history])
+
+    from tqdm.auto import tqdm
+    bar = tqdm(total=cfg.generations, initial=min(meta["generation"], cfg.generations),
+               desc=f"{cfg.strategy}", disable=not progress, dynamic_ncols=True)
+    t_start, wall0 = time.perf_counter(), meta["wall_s"]
+    stop_reason = "generations"
+    rows = list(history)
+    try:
+        while meta["generation"] < cfg.generations:
+            pop = meta["population"]
+            key, sub = jax.random.split(key)
+            state, stats = gen_fn(pop)(state, sub)
+            s = jax.device_get(stats)
+            meta["generation"] += 1
+            meta["evaluations"] += pop
+            meta["wall_s"] = wall0 + time.perf_counter() - t_start
+            row = [meta["generation"], float(s.best), float(s.mean), int(s.n_failed), float(s.sigma),
+                   meta["wall_s"], float(s.best_fitness), meta["restart"], pop]
+            rows.append(row)
+            if out is not None:
+                with open(out / "history.csv", "a", newline="") as fh:
+                    csv.writer(fh).writerow(_fmt_row(row))
+            bar.update(1)
+            bar.set_postfix(best=f"{float(s.best_fitness):.4g}", gen_best=f"{float(s.best):.4g}",
+                            mean=f"{float(s.mean):.4g}", sigma=f"{float(s.sigma):.3g}",
+                            failed=int(s.n_failed), pop=pop)
+            state = _maybe_restart(state, s, meta, spec, cfg, base_mean)
+            done = meta["generation"] >= cfg.generations
+            if ckpt is not None and checkpoint_every and (meta["generation"] % checkpoint_every == 0 or done):
+                save_checkpoint(ckpt, state, key, meta, np.array(rows))
+            if cfg.target is not None and float(s.best_fitness) >= cfg.target:
+                stop_reason = "target"
+            if callback is not None and callback(meta["generation"], s, state):
+                stop_reason = "callback"
+            if stop_reason != "generations":
+                break
+    finally:
+        bar.close()
+    if ckpt is not None and checkpoint_every:
+        save_checkpoint(ckpt, state, key, meta, np.array(rows))
+    best_theta = np.asarray(state.best_theta)
+    best_fit = float(state.best_fitness)
+    best_params = spec.to_dict(best_theta) if np.all(np.isfinite(best_theta)) else {}
+    if out is not None and best_params:
+        spec.save(out / "best_params.json", best_theta, fitness=best_fit, generations=meta["generation"])
+    return CMAResult(best_theta, best_fit, best_params, np.array(rows).reshape(-1, len(HISTORY_COLUMNS)),
+                     meta["generation"], meta["restart"], meta["population"], meta["evaluations"],
+                     meta["wall_s"], stop_reason, state)
+
+
+def _fmt_row(r):
+    return [int(r[0]), *(repr(float(x)) for x in r[1:3]), int(r[3]), repr(float(r[4])),
+            f"{float(r[5]):.3f}", repr(float(r[6])), int(r[7]), int(r[8])]
+
+
+def _maybe_restart(state, s, meta, spec, cfg, base_mean):
+    """Host-side restart rule (module docstring); updates ``meta`` in place."""
+    if float(s.best) > meta["local_best"] + cfg.tol_fun:
+        meta["local_best"], meta["stall"] = float(s.best), 0
+    else:
+        meta["stall"] += 1
+    collapsed = float(s.sigma) < cfg.tol_sigma
+    stalled = meta["stall"] >= cfg.stall_horizon(spec.n_free, meta["population"])
+    if not (collapsed or stalled) or meta["restart"] >= cfg.restarts:
+        return state
+    meta["restart"] += 1
+    if cfg.restart_mode == "ipop":
+        meta["population"] = min(2 * meta["population"], cfg.max_population or 2 ** 30)
+    if cfg.restart_from == "best" and np.isfinite(float(s.best_fitness)):
+        mean = np.asarray(s.best_theta)
+    elif cfg.restart_from == "random":
+        u = jax.random.uniform(jax.random.fold_in(jax.random.PRNGKey(cfg.seed), 1_000_003 + meta["restart"]),
+                               (spec.n_free,))
+        mean = np.asarray(spec.lower() + (spec.upper() - spec.lower()) * np.asarray(u))
+    else:
+        mean = base_mean
+    meta["local_best"], meta["stall"] = -math.inf, 0
+    return init_state(spec, cfg, theta0=mean, population=meta["population"],
+                      best=(state.best_theta, state.best_fitness))
+
+
+# -- gradient refinement ------------------------------------------------------------------------
+class RefineResult(NamedTuple):
+    """``theta``: chosen point (bounded), the best by ``exact_fn`` among theta0 and the
+    evaluated iterates (theta0 itself when nothing improved); ``value``/``value0``: its / theta0's
+    exact value; ``improved``: ``value`` strictly better than ``value0``; ``best_step``: the
+    iterate chosen (-1 = theta0). Per step (``steps,``): ``values`` (smoothed score before the
+    update), ``grad_norms`` (before clipping, in z), ``skipped`` (non-finite gradient).
+    ``eval_steps``/``eval_values``: iterates scored exactly and their scores."""
+
+    theta: np.ndarray
+    value: float
+    value0: float
+    improved: bool
+    best_step: int
+    values: np.ndarray
+    grad_norms: np.ndarray
+    skipped: np.ndarray
+    theta_final: np.ndarray
+    eval_steps: np.ndarray
+    eval_values: np.ndarray
+
+
+def refine(score_fn: Callable, theta0, spec: ParamSpec, *, steps: int = 100, lr: float = 0.05,
+           clip_norm: float = 1.0, n_perturb: int = 0, perturb_scale: float = 0.0, key=None,
+           exact_fn: Callable | None = None, maximize: bool = True, eval_every: int | None = None,
+           progress: bool = False) -> RefineResult:
+    """Gradient refinement in z space (bounds hold) with ``optax.chain(clip_by_global_norm,
+    adam)``.
+
+    ``score_fn(theta (n_free,)) -> ()`` is a smooth, differentiable objective, *ascended* when
+    ``maximize`` (a loss is descended with ``maximize=False``). ``n_perturb > 0`` averages value
+    and gradient over ``z + perturb_scale * N(0, I)`` (Gaussian smoothing in z units, against
+    contact roughness); samples with non-finite gradients are dropped and a step with none left
+    is skipped (parameters and Adam state unchanged). ``exact_fn(theta (k, n_free)) -> (k,)``
+    (batched, same direction as ``score_fn``; e.g. the CMA fitness) scores theta0 and every
+    ``eval_every``-th iterate (default ``max(1, steps // 16)``, plus the last); without it
+    ``score_fn`` at the unperturbed point is used. The caller keeps ``theta`` only if
+    ``improved``.
+    """
+    lo, hi = jnp.asarray(spec.lower()), jnp.asarray(spec.upper())
+    sign = 1.0 if maximize else -1.0
+    key = jax.random.PRNGKey(0) if key is None else key
+    tx = optax.chain(optax.clip_by_global_norm(clip_norm), optax.adam(lr))
+    z = to_unbounded(jnp.asarray(theta0, jnp.float32), lo, hi)
+    opt = tx.init(z)
+
+    def one(zz):
+        return sign * score_fn(to_bounded(zz, lo, hi))
+
+    @jax.jit
+    def step(z, opt, k):
+        if n_perturb > 0:
+            zs = z + perturb_scale * jax.random.normal(k, (n_perturb,) + z.shape)
+        else:
+            zs = z[None]
+        v, g = jax.vmap(jax.value_and_grad(one))(zs)
+        ok = jnp.isfinite(v) & jnp.all(jnp.isfinite(g), axis=-1)
+        n_ok = jnp.sum(ok)
+        g = jnp.sum(jnp.where(ok[:, None], g, 0.0), 0) / jnp.maximum(n_ok, 1)
+        v = jnp.where(n_ok > 0, jnp.sum(jnp.where(ok, v, 0.0)) / jnp.maximum(n_ok, 1), jnp.nan)
+        gnorm = optax.tree.norm(g)
+        good = (n_ok > 0) & jnp.isfinite(gnorm)
+        upd, opt_new = tx.update(-g, opt, z)                  # optax descends: ascend sign * score
+        z_new = jnp.where(good, optax.apply_updates(z, upd), z)
+        opt_new = jax.tree.map(lambda a, b: jnp.where(good, a, b), opt_new, opt)
+        return z_new, opt_new, sign * v, gnorm, ~good
+
+    every = eval_every or max(1, steps // 16)
+    values, gnorms, skipped, snaps, snap_steps = [], [], [], [], []
+    it = range(steps)
+    if progress:
+        from tqdm.auto import tqdm
+        it = tqdm(it, desc="refine")
+    for i in it:
+        z, opt, v, gn, sk = step(z, opt, jax.random.fold_in(key, i))
+        values.append(float(v)), gnorms.append(float(gn)), skipped.append(bool(sk))
+        if (i + 1) % every == 0 or i == steps - 1:
+            snaps.append(np.asarray(to_bounded(z, lo, hi))), snap_steps.append(i + 1)
+
+    theta0 = np.asarray(theta0, np.float32)
+    cands = np.stack([theta0] + snaps)
+    if exact_fn is not None:
+        ex = np.asarray(exact_fn(jnp.asarray(cands)), np.float64).reshape(len(cands))
+    else:
+        ex = np.asarray(jax.vmap(lambda t: score_fn(t))(jnp.asarray(cands)), np.float64)
+    ex_signed = np.where(np.isfinite(ex), sign * ex, -np.inf)
+    j = int(np.argmax(ex_signed))
+    improved = bool(ex_signed[j] > ex_signed[0]) and j > 0
+    if not improved:
+        j = 0
+    return RefineResult(cands[j], float(ex[j]), float(ex[0]), improved, snap_steps[j - 1] if j > 0 else -1,
+                        np.array(values), np.array(gnorms), np.array(skipped), np.asarray(to_bounded(z, lo, hi)),
+                        np.array(snap_steps), ex[1:])

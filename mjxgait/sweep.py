@@ -1,0 +1,130 @@
+"""``python -m mjxgait.sweep [CONFIG] [--set key=value ...] [--out DIR] [--resume DIR]``
+
+Searches controller parameters with CMA-ES (evosax) on the batched MJX rollout, optionally
+refines the best by gradient ascent (optax), and writes to its run folder: the resolved
+``config.toml``, ``history.csv``, ``checkpoint.npz``, ``best_params.json``,
+``summary.json`` (SPEC contract), ``score_history.png`` and the best gait's
+``best/`` folder (summary, trajectory, figures, video). With no CONFIG it runs the
+embedded default (a small sweep that finishes in minutes on a laptop CPU).
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .cli import add_config_args, run_main, setup_jax_env
+
+
+def _refine(cfg, ex, theta, quiet):
+    """Gradient refinement of ``theta`` on a shorter horizon; kept only if the exact
+    (full-duration) fitness improves. Returns (theta, info dict)."""
+    import jax.numpy as jnp
+
+    from .experiment import build_experiment
+    from .optimize import refine
+
+    o = cfg["optimizer"]
+    short = copy.deepcopy(cfg)
+    short["duration_s"] = min(o["refine_duration_s"], cfg["duration_s"])
+    ex_s = build_experiment(short)
+
+    def smooth(th):
+        fit, _ = ex_s.score(ex_s.rollout(th[None]), smooth_temperature=0.02)
+        return jnp.nan_to_num(fit[0], nan=-1e3)
+
+    t0 = time.perf_counter()
+    rr = refine(smooth, theta, ex.spec, steps=o["refine_steps"], lr=o["refine_lr"],
+                clip_norm=o["refine_clip"], exact_fn=ex.fitness, progress=not quiet)
+    info = {"steps": o["refine_steps"], "horizon_s": short["duration_s"], "improved": bool(rr.improved),
+            "exact_before": float(rr.value0), "exact_after": float(rr.value),
+            "skipped_steps": int(np.sum(rr.skipped)),
+            "grad_norm_median": float(np.nanmedian(rr.grad_norms)) if len(rr.grad_norms) else None,
+            "wall_s": time.perf_counter() - t0}
+    return (np.asarray(rr.theta) if rr.improved else theta), info
+
+
+def _main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mjxgait.sweep", description=__doc__.split("\n\n")[1])
+    add_config_args(ap, config_required=False)
+    ap.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                    help="continue a killed run from DIR/checkpoint.npz (uses DIR/config.toml)")
+    ap.add_argument("--no-video", action="store_true")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    setup_jax_env()
+    from .config import ConfigError, load_config, to_toml
+    from .experiment import build_experiment
+    from .optimize import HISTORY_COLUMNS, CMAConfig, run_cmaes
+    from .report import clean_json, evaluate_one, write_outputs
+    from . import plots
+
+    if args.resume is not None:
+        out = args.resume
+        if not (out / "config.toml").is_file() or not (out / "checkpoint.npz").is_file():
+            raise ConfigError(f"--resume {out}: no config.toml/checkpoint.npz there")
+        if args.config is not None:
+            raise ConfigError("--resume takes its config from the run folder; drop CONFIG")
+        cfg = load_config(out / "config.toml", args.overrides)
+    else:
+        cfg = load_config(args.config, args.overrides)
+        out = args.out or Path("runs") / f"{cfg['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
+        if (out / "checkpoint.npz").exists():
+            raise ConfigError(f"{out} already holds a run; use --resume {out} or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.toml").write_text(to_toml(cfg))
+
+    t0 = time.perf_counter()
+    ex = build_experiment(cfg)
+    o = cfg["optimizer"]
+    cma = CMAConfig(population=o["population"], generations=o["generations"], sigma_init=o["sigma_init"],
+                    strategy=o["strategy"], restarts=o["restarts"], seed=cfg["seed"],
+                    chunk=cfg["sim"]["chunk"] or None)
+    if not args.quiet:
+        print(f"[mjxgait] {cfg['name']}: {cfg['controller']['arch']} controller, {ex.spec.n_free} free "
+              f"parameters, population {cma.population} x {cma.generations} generations, "
+              f"{cfg['duration_s']} s per rollout -> {out}", flush=True)
+    res = run_cmaes(ex.fitness, ex.spec, cma, out_dir=out, checkpoint_every=o["checkpoint_every"],
+                    resume=args.resume is not None, progress=not args.quiet)
+    theta = np.asarray(res.best_theta)
+    refine_info = None
+    if o["refine_steps"] > 0 and np.all(np.isfinite(theta)):
+        theta, refine_info = _refine(cfg, ex, theta, args.quiet)
+    ev = evaluate_one(ex, theta)
+    best_params = ex.spec.save(out / "best_params.json", theta, fitness=ev["fitness"],
+                               config=cfg["name"], generations=res.generations)
+    if cfg["output"]["figures"] and len(res.history):
+        plots.score_history(res.history, list(HISTORY_COLUMNS), out / "score_history.png")
+    best = write_outputs(ex, ev, out / "best", figures=cfg["output"]["figures"],
+                         video=cfg["output"]["video"] and not args.no_video)
+    sim_seconds = res.evaluations * cfg["duration_s"]
+    summary = clean_json({
+        "config": cfg["name"], "best_score": ev["fitness"], "generations": res.generations,
+        "population": res.population, "restarts": res.restarts, "evaluations": res.evaluations,
+        "wall_s": time.perf_counter() - t0, "optimizer_wall_s": res.wall_s,
+        "sim_seconds": sim_seconds, "best_params": str(best_params.resolve()),
+        "n_free": ex.spec.n_free, "stop_reason": res.stop_reason, "refine": refine_info,
+        "best_terms": ev["terms"], "best_gait": {k: best[k] for k in (
+            "distance_m", "speed_m_s", "fell", "fall_time_s", "period_s", "xcorr", "xcorr_signals")},
+        "history": "history.csv", "best_dir": "best",
+    })
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
+    if not args.quiet:
+        g = summary["best_gait"]
+        print(f"[mjxgait] best score {summary['best_score']} after {res.generations} generations "
+              f"({summary['wall_s']:.0f} s): distance {g['distance_m']} m, fell={g['fell']}, "
+              f"xcorr {g['xcorr']} -> {out / 'summary.json'}")
+    return 0
+
+
+def main(argv=None) -> int:
+    return run_main(_main, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

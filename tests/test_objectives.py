@@ -1,0 +1,75 @@
+"""§4.3.2 objectives and the weighted composite on synthetic Trajectories."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjxgait import objectives as O
+from mjxgait.reference import load_default_reference, periodic_interp
+from mjxgait.types import JOINT_NAMES, Trajectory
+
+DT, T = 0.01, 600
+
+
+def traj(period=1.05, t0=0.2, speed=1.2, fall_at=None, power=(10.0, -5.0), noise=0.0, seed=0):
+    t = DT * (1 + np.arange(T))
+    ref = load_default_reference()
+    ja = periodic_interp(ref.select(list(JOINT_NAMES)).mean, (t - t0) / period).T      # (T, 6)
+    act = periodic_interp(ref.mean[6:24], (t - t0) / period).T                        # (T, 18)
+    ja = ja + noise * np.random.default_rng(seed).normal(size=ja.shape)
+    p = np.zeros((T, 18))
+    p[:, 0], p[:, 1] = power
+    alive = np.ones(T, bool) if fall_at is None else t < fall_at
+    z = np.zeros((T, 2))
+    return Trajectory(t=t, joint_angle=ja, excitation=act, activation=act, grf_heel=z, grf_toe=z,
+                      pelvis_pos=np.stack([speed * t, 0.9 + 0 * t], -1), pelvis_vel=z,
+                      trunk_angle=0 * t, muscle_force=p * 0, muscle_power=p, alive=alive)
+
+
+def stack(ts):
+    out = jax.tree_util.tree_map(lambda *x: jnp.asarray(np.stack(x)), *ts)
+    return out._replace(t=out.t[0])
+
+
+@pytest.fixture(scope="module")
+def batch():
+    return stack([traj(), traj(fall_at=3.0), traj(noise=0.0, period=1.05, t0=0.2, seed=1)._replace(
+        joint_angle=np.random.default_rng(2).normal(size=(T, 6)),
+        activation=np.random.default_rng(3).uniform(size=(T, 18)))])
+
+
+def test_distance_speed_work_optimval(batch):
+    d = np.asarray(O.distance_walked(batch))
+    np.testing.assert_allclose(d, [1.2 * (T - 1) * DT, 1.2 * (3.0 - 2 * DT), 1.2 * (T - 1) * DT], atol=1e-4)
+    np.testing.assert_allclose(O.mean_speed(batch), d / (T * DT), rtol=1e-5)
+    w = np.asarray(O.positive_work(batch))
+    np.testing.assert_allclose(w, [10.0 * T * DT, 10.0 * 299 * DT, 10.0 * T * DT], rtol=1e-5)  # negative power ignored
+    np.testing.assert_allclose(O.optimval(batch), -100 * d + w, rtol=1e-5)
+
+
+def test_composite_and_terms(batch):
+    weights = {"xcorr": 1.0, "distance": 0.1, "work": -1e-3, "speed_target": 0.5}
+    fit, terms = jax.jit(lambda b: O.evaluate(b, weights, dt=DT, xcorr_kw=dict(skip_s=1.0)))(batch)
+    exp = sum(w * terms[k] for k, w in weights.items())
+    np.testing.assert_allclose(fit, exp, rtol=1e-5)
+    x = np.asarray(terms["xcorr"])
+    assert x[0] > 0.97 and x[2] < 0.65 and x[1] < x[0]          # human-like > fallen > random
+    assert abs(float(terms["period_target"][0]) + abs(1.05 - 1.0464)) < 0.06
+    np.testing.assert_allclose(terms["fell"], [0, 1, 0])
+    np.testing.assert_allclose(terms["optimval"], -np.asarray(O.optimval(batch)), rtol=1e-5)
+
+
+def test_nan_candidate_gets_fail_fitness(batch):
+    bad = batch._replace(joint_angle=batch.joint_angle.at[0, 300:].set(jnp.nan),
+                         pelvis_pos=batch.pelvis_pos.at[0, 300:].set(jnp.nan))
+    fit, _ = O.evaluate(bad, {"xcorr": 1.0, "distance": 1.0}, dt=DT, fail_fitness=-7.0,
+                        xcorr_kw=dict(skip_s=1.0))
+    assert float(fit[0]) == -7.0 and np.all(np.isfinite(np.asarray(fit)))
+    assert float(fit[2]) != -7.0
+
+
+def test_bad_inputs(batch):
+    with pytest.raises(ValueError, match="unknown objective terms"):
+        O.evaluate(batch, {"beauty": 1.0})
+    with pytest.raises(ValueError, match="unknown signal"):
+        O.trajectory_signals(batch, ["elbow_r"])
