@@ -25,6 +25,7 @@ Ankle positions come from planar forward kinematics relative to the hip with the
 segment lengths (thigh 0.396 m = 0.17 + 0.226, shank 0.430 m = 0.1867 + 0.2433):
 thigh angle from the vertical (distal end forward > 0) = hip - trunk_angle (torso and
 pelvis are welded, trunk lean tilts the pelvis), shank angle = thigh angle + knee.
+Contact chatter can be filtered with ``debounce_s`` (off by default).
 """
 from __future__ import annotations
 
@@ -85,6 +86,27 @@ def _rise(c):
     return jnp.concatenate([jnp.zeros_like(c[:1]), c[1:] & ~c[:-1]], axis=0)
 
 
+def _morph(c, h, erode):
+    """Binary erosion/dilation of c (T, n) along time with a (2h+1)-sample window
+    (edge-replicated), fixed shape."""
+    T = c.shape[0]
+    cp = jnp.concatenate([jnp.repeat(c[:1], h, 0), c, jnp.repeat(c[-1:], h, 0)], 0).astype(jnp.int32)
+    cs = jnp.concatenate([jnp.zeros_like(cp[:1]), jnp.cumsum(cp, 0)], 0)
+    cnt = cs[2 * h + 1:2 * h + 1 + T] - cs[:T]
+    return cnt == 2 * h + 1 if erode else cnt > 0
+
+
+def debounce(c, h: int):
+    """Remove contact gaps and blips shorter than about 2h+1 samples (closing, then opening);
+    edges of longer segments are kept exactly. Closing comes first so that a touch-down
+    bounce (touch, short lift, stance) counts as one contact from the first touch; blips
+    closer together than the window merge and survive. c (T, n) bool; h = 0: identity."""
+    if h <= 0:
+        return c
+    c = _morph(_morph(c, h, False), h, True)        # closing: fill short gaps
+    return _morph(_morph(c, h, True), h, False)     # opening: drop short blips
+
+
 def _leg_geometry(joint_angle, trunk_angle, thigh, shank):
     """-> ankle x rel. hip (T, 2) [m] and shank angle from vertical (T, 2) [rad], [r, l]."""
     hip, knee = joint_angle[:, jnp.array([0, 3])], joint_angle[:, jnp.array([1, 4])]
@@ -93,9 +115,9 @@ def _leg_geometry(joint_angle, trunk_angle, thigh, shank):
     return thigh * jnp.sin(th) + shank * jnp.sin(sh), sh
 
 
-def _events_one(grf_heel, grf_toe, joint_angle, trunk_angle, alive, threshold, k, thigh, shank):
-    contact = (grf_heel + grf_toe) > threshold                          # (T, 2)
-    heel, toe = grf_heel > threshold, grf_toe > threshold
+def _events_one(grf_heel, grf_toe, joint_angle, trunk_angle, alive, threshold, k, thigh, shank, h):
+    contact = debounce((grf_heel + grf_toe) > threshold, h)            # (T, 2)
+    heel, toe = debounce(grf_heel > threshold, h), debounce(grf_toe > threshold, h)
     ax, sh = _leg_geometry(joint_angle, trunk_angle, thigh, shank)
     swing = ~contact
     ahead = ax[:, 0] > ax[:, 1]                                         # right ankle in front
@@ -118,14 +140,16 @@ def _events_one(grf_heel, grf_toe, joint_angle, trunk_angle, alive, threshold, k
 
 def gait_events(grf_heel, grf_toe, joint_angle, trunk_angle, alive, dt: float, *,
                 threshold: float = 0.02, max_events: int = 32, t_start: float | None = None,
-                thigh: float = THIGH_M, shank: float = SHANK_M) -> GaitEvents:
+                thigh: float = THIGH_M, shank: float = SHANK_M, debounce_s: float = 0.0) -> GaitEvents:
     """The 10 events of §4.1 for a batch; shapes in the module doc. ``threshold`` [BW] is
     the contact force level; sample i is at ``t_start + i dt`` (default t_start = dt, as
-    in ``Trajectory``)."""
+    in ``Trajectory``). ``debounce_s`` > 0 removes contact chatter (gaps / blips shorter
+    than about debounce_s) before edge detection, e.g. 0.03 for bouncy contacts."""
+    h = int(round(debounce_s / dt / 2))
     t_start = dt if t_start is None else t_start
     alive = jnp.asarray(alive, bool)
     T = alive.shape[-1]
-    f = jax.vmap(lambda *a: _events_one(*a, threshold, max_events, thigh, shank))
+    f = jax.vmap(lambda *a: _events_one(*a, threshold, max_events, thigh, shank, h))
     idx, cnt = f(jnp.asarray(grf_heel), jnp.asarray(grf_toe), jnp.asarray(joint_angle),
                  jnp.asarray(trunk_angle), alive)
     valid = idx < T
@@ -204,21 +228,23 @@ def gait_parameters(ev: GaitEvents, grf_heel, grf_toe, pelvis_pos, alive, dt: fl
                       jnp.sum(s_ok, -1), event_phase, dist, fall_t)
 
 
-@partial(jax.jit, static_argnames=("dt", "t_start", "skip_s", "threshold", "max_events"))
+@partial(jax.jit, static_argnames=("dt", "t_start", "skip_s", "threshold", "max_events", "debounce_s"))
 def _analyse(grf_heel, grf_toe, joint_angle, trunk_angle, pelvis_pos, alive, *, dt, t_start,
-             skip_s, threshold, max_events):
+             skip_s, threshold, max_events, debounce_s):
     ev = gait_events(grf_heel, grf_toe, joint_angle, trunk_angle, alive, dt, threshold=threshold,
-                     max_events=max_events, t_start=t_start)
+                     max_events=max_events, t_start=t_start, debounce_s=debounce_s)
     return ev, gait_parameters(ev, grf_heel, grf_toe, pelvis_pos, alive, dt, skip_s=skip_s,
                                threshold=threshold, t_start=t_start)
 
 
 def analyse_trajectory(traj, *, skip_s: float = 0.0, threshold: float = 0.02, max_events: int = 32,
-                       dt: float | None = None, t_start: float | None = None):
+                       dt: float | None = None, t_start: float | None = None,
+                       debounce_s: float = 0.0):
     """Events and parameters of a batched ``Trajectory`` -> (GaitEvents, GaitParams).
     Jitted (static dt, t_start, skip_s, threshold, max_events); pass ``dt`` and ``t_start``
     explicitly when calling it inside your own jit."""
     dt, t0 = _time_grid(traj, dt, t_start)
     return _analyse(traj.grf_heel, traj.grf_toe, traj.joint_angle, traj.trunk_angle,
                     traj.pelvis_pos, traj.alive, dt=dt, t_start=t0, skip_s=float(skip_s),
-                    threshold=float(threshold), max_events=int(max_events))
+                    threshold=float(threshold), max_events=int(max_events),
+                    debounce_s=float(debounce_s))

@@ -101,11 +101,19 @@ class GaitModel:
         return float(self.stand_qpos[self.pelvis_qpos[1]]) + 0.7 + 0.03
 
     def make_data(self, qpos=None, qvel=None) -> mjx.Data:
-        """``mjx.Data`` at ``qpos`` (default: standing keyframe) and ``qvel`` (default 0),
-        with ``mjx.forward`` applied so derived fields (actuator lengths, sensors) are
-        valid. Works inside jit/vmap (qpos/qvel may be traced)."""
-        d = mjx.make_data(self.mjx_model)
+        """``mjx.Data`` at ``qpos`` (default: standing keyframe) and ``qvel`` (default 0)
+        with the derived fields (actuator lengths, sensors, contacts) of a forward pass.
+        Concrete inputs: MuJoCo C ``mj_forward`` + ``mjx.put_data`` (instant). Traced
+        inputs (inside jit/vmap): ``mjx.forward``. Both give the same pytree structure."""
         q = self.stand_qpos if qpos is None else qpos
+        if not any(isinstance(x, jax.core.Tracer) for x in (q, qvel)):
+            d = mujoco.MjData(self.mj_model)
+            d.qpos[:] = np.asarray(q, np.float64)
+            if qvel is not None:
+                d.qvel[:] = np.asarray(qvel, np.float64)
+            mujoco.mj_forward(self.mj_model, d)
+            return mjx.put_data(self.mj_model, d, impl="jax")
+        d = mjx.make_data(self.mjx_model)
         d = d.replace(qpos=jnp.asarray(q, d.qpos.dtype))
         if qvel is not None:
             d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
@@ -178,6 +186,13 @@ def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = 
 
 
 # --- readouts -----------------------------------------------------------------------------
+def _actuator_velocity(data) -> jax.Array:
+    """mjx 3.17 keeps actuator_velocity in ``data._impl`` (direct access is deprecated)."""
+    impl = getattr(data, "_impl", None)
+    return impl.actuator_velocity if impl is not None and hasattr(impl, "actuator_velocity") \
+        else data.actuator_velocity
+
+
 def sensors(gm: GaitModel, data: mjx.Data) -> Sensors:
     """Afferent signals of one candidate (thesis §3.4.2), units as in :class:`Sensors`:
     fibre length (l - lslack)/lopt [lopt], lengthening velocity [lopt/s], tension / Fmax,
@@ -188,7 +203,7 @@ def sensors(gm: GaitModel, data: mjx.Data) -> Sensors:
     pq, pv = gm.pelvis_qpos, gm.pelvis_qvel
     return Sensors(
         muscle_length=(data.actuator_length[a] - gm.lslack) / lopt,
-        muscle_velocity=data.actuator_velocity[a] / lopt,
+        muscle_velocity=_actuator_velocity(data)[a] / lopt,
         muscle_force=jnp.maximum(-data.actuator_force[a], 0.0) / gm.fmax,
         grf_heel=data.sensordata[gm.heel_touch_adr] / gm.body_weight,
         grf_toe=data.sensordata[gm.toe_touch_adr] / gm.body_weight,
@@ -206,25 +221,29 @@ def muscle_power(gm: GaitModel, data: mjx.Data) -> jax.Array:
     (MuJoCo: actuator_force <= 0 is the pull, actuator_velocity > 0 lengthening, so
     P = actuator_force * actuator_velocity; > 0 while doing positive work)."""
     a = gm.muscle_actuator_ids
-    return data.actuator_force[a] * data.actuator_velocity[a]
+    return data.actuator_force[a] * _actuator_velocity(data)[a]
 
 
 # --- supportive harness (thesis §3.1.0.2 Eq. 3.2, §3.3.2.1) ---------------------------
 @dataclass(frozen=True)
 class HarnessConfig:
-    """Elastic harness from a rail at ``anchor_height`` to the pelvis origin.
+    """Elastic harness from a rail at ``anchor_height`` to an attachment point on the trunk.
 
     enabled: switch; k: stiffness [N/m] (5 kN/m, Eq. 3.2); rest_length: L0 [m] (0.7 m);
-    anchor_height: rail height [m], <= 0 -> ``GaitModel.harness_anchor_height``
-    (standing pelvis + L0 + 0.03 m); damping: viscous coefficient on the elastic's
+    anchor_height: absolute rail height [m]; <= 0 -> standing attachment height + L0 +
+    0.03 m (gait2d: 2.176 m with the shoulder attachment, 1.676 m with the pelvis one;
+    GAIT2DE used about 1.7 m at the pelvis). The default carries about 25 % of the body
+    weight at the stand pose; damping: viscous coefficient on the elastic's
     stretch rate [N s/m], <= 0 -> 400 (about 0.3 of critical for the whole body on k);
-    follow: "feet" (anchor x = mean x of the four foot spheres, GAIT2DE §3.1.0.2) or
-    "pelvis" (anchor x = pelvis x: a purely vertical pull);
+    follow: anchor x follows "com" (whole-body centre of mass, thesis §3.3.2.1), "pelvis"
+    (the attachment point: a purely vertical pull) or "feet" (mean x of the four foot
+    spheres, GAIT2DE §3.1.0.2; can run away once the feet leave the floor);
     attach_height: attachment point [m] above the pelvis origin along the trunk axis
-    (torso welded to the pelvis, so the wrench still goes on the pelvis body). 0 = pelvis
-    (GAIT2DE); about 0.45 = shoulders (thesis OpenSim model, Fig. 3.6), which hangs the
-    body below the attachment and keeps the trunk from tipping over. The default anchor
-    height follows it (standing attachment height + L0 + 0.03 m).
+    (torso welded to the pelvis, so the wrench still goes on the pelvis body). Default
+    0.5 = shoulders, as in the thesis' OpenSim model (§3.3.2.1, Fig. 3.6), which hangs the
+    body below the attachment so the trunk cannot tip over; 0 = pelvis (GAIT2DE), where a
+    relaxed trunk falls backwards around the pelvis. The default anchor height follows it
+    (standing attachment height + L0 + 0.03 m).
     """
 
     enabled: bool = True
@@ -232,12 +251,12 @@ class HarnessConfig:
     rest_length: float = 0.7
     anchor_height: float = 0.0
     damping: float = 0.0
-    follow: str = "feet"
-    attach_height: float = 0.0
+    follow: str = "com"
+    attach_height: float = 0.5
 
     def __post_init__(self):
-        if self.follow not in ("feet", "pelvis"):
-            raise ValueError(f"harness.follow must be 'feet' or 'pelvis', got {self.follow!r}")
+        if self.follow not in ("com", "feet", "pelvis"):
+            raise ValueError(f"harness.follow must be 'com', 'feet' or 'pelvis', got {self.follow!r}")
         if self.k < 0 or self.rest_length <= 0:
             raise ValueError("harness.k must be >= 0 and harness.rest_length > 0")
 
@@ -246,9 +265,9 @@ DEFAULT_HARNESS_DAMPING = 400.0
 
 
 def harness_force(gm: GaitModel, cfg: HarnessConfig, data: mjx.Data) -> jax.Array:
-    """(3,) world force on the attachment point (pelvis origin by default) [N]: tension only when stretched
-    (Eq. 3.2 without the sign convention), k (d - L0) + c d', clipped at >= 0, along
-    pelvis -> anchor. The anchor slides with the body, so only the pelvis' vertical
+    """(3,) world force on the attachment point [N]: tension only when stretched (Eq. 3.2
+    without the sign convention), k (d - L0) + c d', clipped at >= 0, along
+    attachment -> anchor. The anchor slides with the body, so only the pelvis' vertical
     velocity enters d' (no horizontal drag). Eq. 3.2's "-F_p/2" (half the previous
     frame's force, GAIT2DE's dissipation) is replaced by this viscous term (stateless)."""
     pq, pv = gm.pelvis_qpos, gm.pelvis_qvel
@@ -259,8 +278,13 @@ def harness_force(gm: GaitModel, cfg: HarnessConfig, data: mjx.Data) -> jax.Arra
     vz = data.qvel[pv[1]] - h * jnp.sin(tilt) * data.qvel[pv[2]]
     H = cfg.anchor_height if cfg.anchor_height > 0 else gm.harness_anchor_height + h
     c = cfg.damping if cfg.damping > 0 else DEFAULT_HARNESS_DAMPING
-    ax = jnp.mean(data.geom_xpos[gm.foot_geoms, 0]) if cfg.follow == "feet" else px
-    dx, dz = ax - px, H - pz                    # pelvis -> anchor
+    if cfg.follow == "feet":
+        ax = jnp.mean(data.geom_xpos[gm.foot_geoms, 0])
+    elif cfg.follow == "com":
+        ax = data.subtree_com[gm.pelvis_body, 0]
+    else:
+        ax = px
+    dx, dz = ax - px, H - pz                    # attachment -> anchor
     dist = jnp.sqrt(dx * dx + dz * dz + 1e-12)
     ddot = -dz * vz / dist                      # d/dt |A - P| with A moving horizontally
     tension = jnp.where(dist > cfg.rest_length,
@@ -270,8 +294,8 @@ def harness_force(gm: GaitModel, cfg: HarnessConfig, data: mjx.Data) -> jax.Arra
 
 def harness_wrench(gm: GaitModel, cfg: HarnessConfig, data) -> jax.Array:
     """(6,) [force, torque] in world axes for ``xfrc_applied[pelvis]``: the harness force
-    acts on the pelvis origin, so the wrench at the pelvis COM adds (origin - COM) x F.
-    ``data`` only needs ``qpos``, ``qvel``, ``geom_xpos`` (works on MuJoCo C arrays too)."""
+    acts on the attachment point, so the wrench at the pelvis COM adds (point - COM) x F.
+    ``data`` needs ``qpos``, ``qvel``, ``subtree_com``/``geom_xpos`` (MuJoCo C data works too)."""
     f = harness_force(gm, cfg, data)
     tilt = data.qpos[gm.pelvis_qpos[2]]
     a = float(gm.pelvis_ipos[0])                # pelvis COM x offset in its frame

@@ -22,6 +22,30 @@ routing (all walking architectures): GF (toe) -> flexor PF, GB (heel) -> extenso
 (§5.2: "SNG of toe ... flexor PF, heel SNG ... extensor PF"), FB -> flexor PF, FF ->
 extensor PF (§3.4.2.5). Trunk angle is forward-positive here (types.py), so FF = SN(phi),
 FB = SN(-phi), phi = trunk_angle + 0.03 * trunk_angvel.
+
+Free parameters (defaults): single_joint 15, joint6 79, muscle8 84, phase4 54 network + 36
+reflex = 90.
+
+Thesis ambiguities and our choices:
+  * ``i_inj P`` (Table B.1/B.2) = phase [rad] of each CPG's injected sine (the values
+    0.975 ... 5.71 lie in [0, 2 pi); "RG neurons have the same initial frequency, but
+    different initial phase", §5.3); the left leg adds pi. i_inj is off unless the MLR sets it.
+  * ``Wm`` (Tables A.1, B.1) = W_RG->PF of Eq. 2.10 (the only RG->PF weight the tables lack);
+    ``Wpf``/``Wpe`` = PF->MN weights of the flexor/extensor side.
+  * RG initial state: the tables give V, y of one half-centre; we take it as the right
+    flexor, the right extensor is its negation (§2.3.2 init y_F = -y_E), the left leg the
+    negation of the right (anti-phase).
+  * W_c: Table B.1 sets W_c = 0 (legs uncoupled, phase only from the initial state); we use
+    the §2.3.2 value 0.16 so that the legs are actively held in anti-phase.
+  * Table B.1 ``Wcii`` (ankle) and Table A.1 ``Wsiar``/``Weii`` are not defined in the text:
+    not implemented. Ib/II afferents are in the CPG only for joint6 (Fig. 2.2 scheme); in
+    muscle8/phase4 they belong to the reflex controller (§2.3.1 "final CPG arrangement
+    contains only sensors of type Ia").
+  * SN units: SNF values (rad) are kept; SNG values are in N in the tables, ours are in body
+    weights (alpha 20, theta0 0.05); SN Ia/Ib/II values of Table A.1 are GAIT2DE units and
+    replaced by ours (l_opt/s, F_max, l_opt).
+  * Sign of the extensor side: PF/MN weights are all >= 0; inhibitory links (SH2 -> knee E,
+    SHK -> KA E, Ib -> opposite MN, angle SN -> own MN) carry sign -1 as data.
 """
 from __future__ import annotations
 

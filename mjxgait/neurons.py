@@ -24,16 +24,23 @@ strongly damped branch (|lambda dt| ~ 0.3 << 2.8); semi-implicit Euler shifts th
 frequency by up to 1 % at 10 ms. RK4 costs 4 derivative calls of ~30 flops per
 half-centre, which is negligible next to the MJX step.
 
+Frequency law (§5.1, Eq. 5.1 sigma_s = 198.5 f^2 + 3.5), measured with this code (RK4 5 ms,
+40 s): sigma_s 21/30/50/75/100/150/200 -> -6.4/-4.0/-2.1/-1.25/-0.85/-0.46/-0.25 % from
+Eq. 5.1. The literal Eq. 2.7 fits sigma_s ~ 197 f^2 + 5.8; the deviation at the slow end is
+the model's, not the integrator's (RK4 at 1 ms and explicit Euler agree to 0.2 %).
+
 Coupling terms of Eq. 2.8 (ambiguity resolved). As printed, the inhibition of a half-centre
 is ``-W_i y_self / (1 + exp(-rho_i y_other))``: it rescales the neuron's own velocity and,
 with rho = 0.1, is phase-neutral — measured: two half-centres (or two legs) started 90 deg
 apart stay near 90 deg for 120 s, so nothing pulls the pair into anti-phase once sensory
-input or noise shifts it. We therefore default to ``coupling="gated_v"``:
+input or noise shifts it; worse, W_c slows only the flexor, so with W_c > 0 a pair started
+in exact anti-phase drifts (corr(y_F, y_E) = -0.42 after 15 s, §2.3.2 constants). We
+therefore default to ``coupling="gated_v"``:
 ``-W_i V_other * 2 / (1 + exp(-rho_i y_other))`` (and the same with W_c, rho_c and the
 contralateral flexor for W_c), which keeps the sigmoid gate of Eq. 2.8 and reduces to
 Eq. 2.7's ``-W_o V_other`` for rho -> 0. Measured with the §2.3.2 constants: half-centres
-settle at corr(y_F, y_E) < -0.95 and the two legs' flexors at corr < -0.99 within 60 s
-from 90 deg or near in-phase starts. ``coupling="literal"`` keeps the printed form.
+settle at corr(y_F, y_E) < -0.9 and the two legs' flexors at corr < -0.95 (measured
+-0.98) within 60 s from 90 deg or near in-phase starts. ``coupling="literal"`` keeps the printed form.
 
 NaN guards: square roots take ``max(eps, .)``, ``|r| = sqrt(V^2 + y^2 + eps)``,
 ``A_f >= A_F_MIN`` in every division and after every step; eps is clipped to [0, 10]

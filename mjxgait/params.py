@@ -153,8 +153,10 @@ class ParamSpec:
             if not math.isfinite(v):
                 raise ParamError(f"parameter {n!r}: value {v} is not finite")
             p = self.params[self._index[n]]
-            if check_bounds and not (p.lower <= v <= p.upper):
+            tol = 1e-6 * max(1.0, abs(p.lower), abs(p.upper))   # float32 round-off at a bound
+            if check_bounds and not (p.lower - tol <= v <= p.upper + tol):
                 bad.append(f"{n}={v} not in [{p.lower}, {p.upper}]")
+            v = min(max(v, p.lower), p.upper) if check_bounds else v
             full[self._index[n]] = v
         if bad:
             raise ParamError("parameters out of bounds: " + "; ".join(bad[:10]))

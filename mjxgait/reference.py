@@ -64,6 +64,8 @@ class Reference:
     toe_off_frac: float = float("nan")
 
     def __post_init__(self):
+        if not all(hasattr(x, "shape") for x in (self.phase, self.mean, self.std)):
+            return  # placeholder leaves during JAX pytree transforms: nothing to check
         n = len(self.signal_names)
         if len(self.provenance) != n:
             raise ValueError(f"Reference: {n} signal names but {len(self.provenance)} provenance strings")

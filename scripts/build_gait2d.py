@@ -123,7 +123,7 @@ def collect(hfd: dict) -> dict:
     origin = {n: vec(g(j, "pos_in_child")) for n, j in joints.items()}
     origin["pelvis"] = vec(g(g(bodies["pelvis"], "mesh"), "pos"))   # OpenSim pelvis origin
     opts = g(hfd, "model_options", {})
-    mat = g(g(hfd, "material"), "name") and g(hfd, "material")
+    mat = g(hfd, "material")
     muscles = {m["name"][0]: m for m in hfd["point_path_muscle"]}
     spheres = {s["name"][0]: s for s in hfd["geometry"] if g(s, "type") == "sphere"}
     return dict(bodies=bodies, joints=joints, origin=origin, opts=opts, mat=mat,

@@ -116,3 +116,24 @@ def test_first_k():
     e[[3, 7, 8, 15]] = True
     np.testing.assert_array_equal(gait.first_k(e, 3), [3, 7, 8])
     np.testing.assert_array_equal(gait.first_k(e, 6), [3, 7, 8, 15, 20, 20])
+
+
+def test_debounce_removes_chatter(analysed):
+    tr0, ev0, _ = analysed
+    tr = tr0._replace(grf_heel=np.array(tr0.grf_heel), grf_toe=np.array(tr0.grf_toe))
+    rng = np.random.default_rng(0)
+    for b in range(3):                       # 1-sample drop-outs in stance, 1-sample blips in swing
+        on = (tr.grf_heel[b] + tr.grf_toe[b]) > 0.02
+        for s in range(2):
+            idx = np.nonzero(on[:, s])[0]
+            drop = rng.choice(idx[(idx > 0) & (idx < T - 1)][::10], 15, replace=False)   # isolated gaps
+            drop = drop[on[drop - 1, s] & on[drop + 1, s]]
+            tr.grf_heel[b, drop, s] = tr.grf_toe[b, drop, s] = 0.0
+            far = np.convolve(on[:, s].astype(float), np.ones(13), "same") == 0   # >= 6 samples from stance
+            off = np.nonzero(far)[0][::10]                                       # isolated blips
+            tr.grf_toe[b, rng.choice(off, 5, replace=False), s] = 0.5
+    ev_raw, _ = gait.analyse_trajectory(tr, skip_s=0.5, dt=DT, t_start=DT)
+    assert np.any(np.asarray(ev_raw.count[:, 0]) > np.asarray(ev0.count[:, 0]))   # chatter -> spurious ICs
+    ev, _ = gait.analyse_trajectory(tr, skip_s=0.5, dt=DT, t_start=DT, debounce_s=0.05)
+    for k in (0, 1, 5, 6):                                                     # IC, OTO, OIC, TO
+        np.testing.assert_array_equal(np.asarray(ev.index[:, k]), np.asarray(ev0.index[:, k]))

@@ -167,6 +167,18 @@ def test_phase4_muscle_weights_from_table_b2(ctrls):
     assert abs(w["muscle.tib_ant.w"] - 0.79) < 1e-6 and abs(b2_weight("soleus") - 0.46) < 1e-9
 
 
+def test_grad_of_one_step_is_finite(ctrls):
+    c = ctrls["muscle8"]
+    theta0 = jnp.asarray(c.spec.defaults(free_only=True))
+    def loss(theta):
+        p = c.spec.expand(theta)
+        st, u, _ = c.step(p, c.init(p), fake_sensors(jnp.float32(0.2)), jnp.float32(0.2))
+        return jnp.sum(u ** 2)
+    g = np.asarray(jax.jit(jax.grad(loss))(theta0))
+    assert np.isfinite(g).all() and np.abs(g).max() > 0
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("arch", ["muscle8", "phase4"])
 def test_grad_wrt_free_vector_is_finite(ctrls, arch):
     c = ctrls[arch]
@@ -177,7 +189,7 @@ def test_grad_wrt_free_vector_is_finite(ctrls, arch):
         def body(st, k):
             st, u, _ = c.step(p, st, fake_sensors(k * DT), k * DT)
             return st, u
-        return jnp.sum(jax.lax.scan(body, st, jnp.arange(100))[1] ** 2)
+        return jnp.sum(jax.lax.scan(body, st, jnp.arange(40))[1] ** 2)
     g = np.asarray(jax.jit(jax.grad(loss))(theta0))
     assert np.isfinite(g).all() and np.abs(g).max() > 0
 

@@ -1,0 +1,206 @@
+"""``python -m mjxgait.bench [--batch N,N,...] [--steps N] [--json FILE] [--config C] [--set k=v]``
+
+Throughput of the full step (controller + gait2d MJX model + sensors + recording) per batch
+size: env-steps/s (physics steps x candidates per wall second), simulated seconds per wall
+second, compile time and peak device memory; in the same run the MuJoCo C baseline on all
+CPU cores (``mujoco.rollout``, same model and solver settings, the open-loop controller's
+excitation precomputed, so the C number excludes any closed-loop controller cost: a
+generous baseline). ``--guard N`` adds the accuracy guard: N parameter vectors simulated
+under the configured (fast) settings and under a fine reference (timestep / 2, 50 solver
+iterations), comparing distance, fall flag and cross-correlation.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .cli import run_main, setup_jax_env
+
+DEFAULT_SET = ["controller.arch=muscle8", "harness.enabled=true"]
+
+
+def _experiment(config, overrides, duration):
+    from .config import load_config
+    from .experiment import build_experiment
+    cfg = load_config(config, list(overrides) + [f"duration_s={duration}"])
+    return build_experiment(cfg)
+
+
+def _thetas(ex, n, seed=0, scale=0.05):
+    rng = np.random.default_rng(seed)
+    lo, hi = ex.spec.lower(), ex.spec.upper()
+    base = ex.initial_theta()
+    th = base + scale * (hi - lo) * rng.standard_normal((n, len(base)))
+    th[0] = base
+    return np.clip(th, lo, hi).astype(np.float32)
+
+
+def _peak_bytes():
+    import jax
+    try:
+        st = jax.devices()[0].memory_stats() or {}
+        return st.get("peak_bytes_in_use")
+    except Exception:
+        return None
+
+
+def bench_mjx(ex, batch: int, reps: int = 3) -> dict:
+    import jax
+    import jax.numpy as jnp
+    th = jnp.asarray(_thetas(ex, batch))
+    f = jax.jit(lambda t: ex.rollout(t).metrics.distance_m)
+    t0 = time.perf_counter()
+    jax.block_until_ready(f(th))
+    compile_s = time.perf_counter() - t0
+    times = []
+    for r in range(reps):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(th + 1e-6 * (r + 1)))
+        times.append(time.perf_counter() - t0)
+    t = float(np.median(times))
+    n_steps = int(round(ex.sim_cfg.duration_s / ex.gm.timestep))
+    return {"batch": batch, "wall_s": t, "compile_s": compile_s - t, "env_steps_s": batch * n_steps / t,
+            "sim_s_per_s": batch * ex.sim_cfg.duration_s / t, "peak_bytes": _peak_bytes()}
+
+
+def bench_c(ex, batch: int, nthread: int) -> dict:
+    """MuJoCo C, ``mujoco.rollout`` on ``nthread`` threads, open-loop excitation (default
+    open-loop parameters) on the same model and solver settings."""
+    import jax.numpy as jnp
+    import mujoco
+    from mujoco import rollout
+
+    from .openloop import OpenLoopController
+    from .sim import initial_data
+
+    m = ex.gm.mj_model
+    n_steps = int(round(ex.sim_cfg.duration_s / m.opt.timestep))
+    ol = OpenLoopController(dt=ex.sim_cfg.control_dt)
+    p = jnp.asarray(ol.spec.defaults())
+    ts = np.arange(n_steps) * m.opt.timestep
+    u = np.stack([np.asarray(ol.step(p, (), None, float(t))[1]) for t in ts[:: max(1, int(round(ol.dt / m.opt.timestep)))]])
+    u = np.repeat(u, int(round(ol.dt / m.opt.timestep)), axis=0)[:n_steps]
+    ctrl = np.zeros((n_steps, m.nu))
+    ctrl[:, ex.gm.muscle_actuator_ids] = u
+    d = mujoco.MjData(m)
+    d.qpos[:] = ex.gm.standing_qpos()
+    d.qvel[:] = np.asarray(initial_data(ex.gm, ex.sim_cfg).qvel)
+    mujoco.mj_forward(m, d)
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    s0 = np.zeros(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, s0, spec)
+    init = np.tile(s0, (batch, 1))
+    ctrls = np.tile(ctrl[None], (batch, 1, 1))
+    datas = [mujoco.MjData(m) for _ in range(nthread)]
+    with rollout.Rollout(nthread=nthread) as r:
+        r.rollout(m, datas, init[:nthread], ctrls[:nthread, :10])        # warm-up
+        t0 = time.perf_counter()
+        state, _ = r.rollout(m, datas, init, ctrls)
+        t = time.perf_counter() - t0
+    return {"batch": batch, "threads": nthread, "wall_s": t, "env_steps_s": batch * n_steps / t,
+            "sim_s_per_s": batch * ex.sim_cfg.duration_s / t,
+            "finite": bool(np.all(np.isfinite(state)))}
+
+
+def accuracy_guard(config, overrides, duration, n: int) -> dict:
+    """Fast (configured) vs fine (timestep / 2, 50 iterations) settings on n vectors."""
+    import jax
+    fast = _experiment(config, overrides, duration)
+    ts = fast.gm.timestep / 2
+    fine = _experiment(config, list(overrides) + [f"sim.timestep={ts}", "sim.iterations=50",
+                                                  "sim.ls_iterations=50"], duration)
+    th = _thetas(fast, n, seed=1, scale=0.1)
+    out = {}
+    for name, ex in (("fast", fast), ("fine", fine)):
+        res, fit, terms = jax.device_get(ex.evaluate_jit(th))
+        out[name] = {"distance": np.asarray(res.metrics.distance_m), "fell": np.asarray(res.metrics.fell),
+                     "xcorr": np.asarray(terms["xcorr"])}
+    dd = np.abs(out["fast"]["distance"] - out["fine"]["distance"])
+    dx = np.abs(out["fast"]["xcorr"] - out["fine"]["xcorr"])
+    tol_d, tol_x = 0.10, 0.05
+    return {"n": n, "fine_timestep": ts, "fine_iterations": 50,
+            "distance_abs_diff_median": float(np.median(dd)), "distance_abs_diff_max": float(np.max(dd)),
+            "xcorr_abs_diff_median": float(np.median(dx)), "xcorr_abs_diff_max": float(np.max(dx)),
+            "fell_agreement": float(np.mean(out["fast"]["fell"] == out["fine"]["fell"])),
+            "within_tol_fraction": float(np.mean((dd <= tol_d) & (dx <= tol_x))),
+            "tolerances": {"distance_m": tol_d, "xcorr": tol_x}}
+
+
+def _main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mjxgait.bench", description=__doc__.split("\n\n")[1])
+    ap.add_argument("--batch", default="1,16,64", help="comma-separated batch sizes")
+    ap.add_argument("--steps", type=int, default=1000, help="physics steps per rollout")
+    ap.add_argument("--json", type=Path, default=None, help="write results as JSON here")
+    ap.add_argument("--config", default=None, help="config name/path (default: embedded default)")
+    ap.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
+                    help=f"config overrides (default: {' '.join(DEFAULT_SET)})")
+    ap.add_argument("--c-batch", type=int, default=0, help="MuJoCo C baseline batch (0 = largest --batch, max 4096)")
+    ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--guard", type=int, default=0, help="accuracy guard on N parameter vectors")
+    ap.add_argument("--guard-duration", type=float, default=2.0)
+    ap.add_argument("--reps", type=int, default=3)
+    args = ap.parse_args(argv)
+    setup_jax_env()
+    import jax
+    import mujoco
+    from mujoco import mjx  # noqa: F401
+
+    overrides = DEFAULT_SET if args.overrides is None else args.overrides
+    batches = [int(b) for b in args.batch.split(",") if b.strip()]
+    if not batches or min(batches) < 1 or args.steps < 1:
+        raise SystemExit("error: --batch needs positive integers and --steps >= 1")
+    probe = _experiment(args.config, overrides, 1.0)
+    rec = probe.sim_cfg.record_dt
+    duration = max(rec, round(args.steps * probe.gm.timestep / rec) * rec)
+    ex = _experiment(args.config, overrides, duration)
+    m = ex.gm.mj_model
+    import importlib.metadata as md
+    info = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
+            "platform": jax.default_backend(), "cpu_count": os.cpu_count(), "host": platform.node(),
+            "jax": jax.__version__, "mujoco": mujoco.__version__, "mujoco_mjx": md.version("mujoco-mjx"),
+            "arch": ex.cfg["controller"]["arch"], "n_params": ex.spec.n_all, "overrides": overrides,
+            "timestep": m.opt.timestep, "iterations": int(m.opt.iterations),
+            "ls_iterations": int(m.opt.ls_iterations), "integrator": int(m.opt.integrator),
+            "control_dt": ex.sim_cfg.control_dt, "record_dt": rec, "duration_s": duration,
+            "physics_steps": int(round(duration / m.opt.timestep)), "harness": ex.sim_cfg.harness.enabled}
+    print(json.dumps(info), flush=True)
+    rows = []
+    print(f"{'batch':>7} {'compile_s':>9} {'wall_s':>8} {'env-steps/s':>12} {'sim-s/s':>9} {'peak MB':>8}")
+    for b in batches:
+        r = bench_mjx(ex, b, args.reps)
+        rows.append(r)
+        pk = f"{r['peak_bytes'] / 2**20:.0f}" if r["peak_bytes"] else "-"
+        print(f"{b:>7} {r['compile_s']:>9.1f} {r['wall_s']:>8.3f} {r['env_steps_s']:>12.0f} "
+              f"{r['sim_s_per_s']:>9.1f} {pk:>8}", flush=True)
+    result = {"info": info, "mjx": rows}
+    if not args.no_baseline:
+        cb = args.c_batch or min(max(batches), 4096)
+        c = bench_c(ex, cb, os.cpu_count() or 1)
+        result["mujoco_c"] = c
+        best = max(rows, key=lambda r: r["sim_s_per_s"])
+        result["ratio_best_mjx_over_c"] = best["sim_s_per_s"] / c["sim_s_per_s"]
+        print(f"MuJoCo C ({c['threads']} threads, batch {cb}, open-loop): {c['env_steps_s']:.0f} env-steps/s, "
+              f"{c['sim_s_per_s']:.1f} sim-s/s; best MJX / C = {result['ratio_best_mjx_over_c']:.2f}", flush=True)
+    if args.guard:
+        g = accuracy_guard(args.config, overrides, args.guard_duration, args.guard)
+        result["accuracy_guard"] = g
+        print("accuracy guard:", json.dumps(g), flush=True)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=1))
+    return 0
+
+
+def main(argv=None) -> int:
+    return run_main(_main, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
