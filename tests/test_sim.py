@@ -101,3 +101,25 @@ def test_gradient_of_displacement_finite_and_matches_fd():
         e = jnp.zeros_like(p0).at[i].set(eps)
         fd = (float(f(p0 + e)) - float(f(p0 - e))) / (2 * eps)
         assert np.sign(fd) == np.sign(g[i]), (i, fd, g[i])
+
+
+@pytest.mark.slow
+def test_fall_is_detected_and_frozen():
+    """Without the harness and with zero excitation the body falls; from the fall on the
+    candidate's state is frozen (metrics are those of the moment of the fall)."""
+    gm = mdl.load_model("gait2d")
+    ctrl = OpenLoopController(dt=0.005)
+    cfg = sim.SimConfig(duration_s=1.5, harness=mdl.HarnessConfig(enabled=False))
+    p = np.asarray(ctrl.spec.defaults())
+    p[1:] = 0.0
+    p[3::4] = 0.5                                         # onset (irrelevant, amp = 0)
+    p[4::4] = 0.2                                         # width within bounds
+    r = jax.device_get(sim.rollout_batch(gm, ctrl, cfg, p[None]))
+    assert r.metrics.fell[0] and not r.metrics.failed[0]
+    tf = float(r.metrics.fall_time_s[0])
+    assert 0.05 < tf < 1.5
+    k = int(np.argmax(~r.traj.alive[0]))
+    assert abs(r.traj.t[0, k] - tf) <= 0.01 + 1e-6
+    q = r.qpos[0]
+    np.testing.assert_array_equal(q[k:], np.broadcast_to(q[k], q[k:].shape))
+    assert r.metrics.distance_m[0] == pytest.approx(q[k, gm.pelvis_qpos[0]] - gm.standing_qpos()[gm.pelvis_qpos[0]], abs=1e-5)

@@ -1,0 +1,64 @@
+"""The public CLIs: clear errors for bad input, the sweep's outputs, resume == uninterrupted."""
+import json
+
+import numpy as np
+import pytest
+
+from mjxgait import simulate, sweep
+
+TINY = ["duration_s=0.3", "objective.skip_s=0.1", "optimizer.population=4", "output.video=false",
+        "output.figures=false"]
+
+
+def test_unknown_key_exits_clearly(capsys):
+    assert sweep.main(["--set", "optimizer.populaton=8"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown config key" in err and "Traceback" not in err
+
+
+def test_missing_config_and_params(tmp_path, capsys):
+    assert simulate.main(["no_such_config"]) == 2
+    assert "config not found" in capsys.readouterr().err
+    assert simulate.main(["default", "--params", str(tmp_path / "none.json")]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("doc, msg", [
+    ({"params": {"ol.period": 1.0, "bogus.name": 1.0}}, "unknown parameter"),
+    ({"params": {"ol.period": float("nan")}}, "not finite"),
+    ({"params": {"ol.period": 99.0}}, "out of bounds"),
+])
+def test_bad_parameter_files(tmp_path, capsys, doc, msg):
+    p = tmp_path / "p.json"
+    p.write_text(json.dumps(doc))
+    assert simulate.main(["default", "--params", str(p), "--out", str(tmp_path / "o")]) == 2
+    assert msg in capsys.readouterr().err
+
+
+def test_resume_requires_checkpoint(tmp_path, capsys):
+    assert sweep.main(["--resume", str(tmp_path)]) == 2
+    assert "no config.toml" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path):
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert sweep.main(["--quiet", "--out", str(full), *sum([["--set", s] for s in TINY + ["optimizer.generations=3"]], [])]) == 0
+    s = json.loads((full / "summary.json").read_text())
+    for k in ("best_score", "generations", "population", "wall_s", "sim_seconds", "best_params"):
+        assert k in s
+    assert s["generations"] == 3 and s["population"] == 4
+    assert json.loads(open(s["best_params"]).read())["params"]
+    assert (full / "history.csv").is_file() and (full / "best" / "trajectory.npz").is_file()
+    # a run "killed" after 2 generations, then resumed to 3
+    assert sweep.main(["--quiet", "--out", str(part), *sum([["--set", s] for s in TINY + ["optimizer.generations=2"]], [])]) == 0
+    assert sweep.main(["--quiet", "--resume", str(part), "--set", "optimizer.generations=3"]) == 0
+    a = np.loadtxt(full / "history.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(part / "history.csv", delimiter=",", skiprows=1)
+    cols = [0, 1, 2, 3, 4, 6]                 # all but wall time
+    np.testing.assert_array_equal(a[:, cols], b[:, cols])
+    pa = json.loads((full / "best_params.json").read_text())["params"]
+    pb = json.loads((part / "best_params.json").read_text())["params"]
+    assert pa == pb
+    # the folder of a run refuses a fresh start over it
+    assert sweep.main(["--quiet", "--out", str(full)]) == 2
