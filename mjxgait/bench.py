@@ -1,4 +1,4 @@
-"""``python -m mjxgait.bench [--batch N,N,...] [--steps N] [--json FILE] [--config C] [--set k=v]``
+"""``python -m mjxgait.bench [--batch N,N,...] [--steps N] [--json FILE] [--config C] [--set k=v] [--devices N]``
 
 Throughput of the full step (controller + gait2d MJX model + sensors + recording) per batch
 size: env-steps/s (physics steps x candidates per wall second), simulated seconds per wall
@@ -7,7 +7,12 @@ CPU cores (``mujoco.rollout``, same model and solver settings, the open-loop con
 excitation precomputed, so the C number excludes any closed-loop controller cost: a
 generous baseline). ``--guard N`` adds the accuracy guard: N parameter vectors simulated
 under the configured (fast) settings and under a fine reference (timestep / 2, 50 solver
-iterations), comparing distance, fall flag and cross-correlation.
+iterations), comparing distance, fall flag and cross-correlation. ``--devices N`` (N > 1)
+also runs every batch sharded over N local devices (``jax.shard_map``, population axis split,
+as the optimiser does) and reports the strong-scaling efficiency at the same total batch,
+``throughput(N devices) / (N * throughput(1 device))``; on a CPU host N virtual devices are
+created (``--xla_force_host_platform_device_count``), which share the same cores, so there it
+only checks the plumbing.
 """
 from __future__ import annotations
 
@@ -51,11 +56,24 @@ def _peak_bytes():
         return None
 
 
-def bench_mjx(ex, batch: int, reps: int = 3) -> dict:
+def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
+    """One batch size; ``devices > 1``: the batch split over that many local devices."""
     import jax
     import jax.numpy as jnp
     th = jnp.asarray(_thetas(ex, batch))
     f = jax.jit(lambda t: ex.rollout(t).metrics.distance_m)
+    if devices > 1:
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+        local = jax.local_devices()
+        if devices > len(local):
+            raise SystemExit(f"error: --devices {devices} but only {len(local)} local device(s)")
+        if batch % devices:
+            raise SystemExit(f"error: batch {batch} is not divisible by --devices {devices}")
+        mesh = Mesh(np.array(local[:devices]), ("pop",))
+        f = jax.jit(jax.shard_map(lambda t: ex.rollout(t).metrics.distance_m, mesh=mesh,
+                                  in_specs=PartitionSpec("pop"), out_specs=PartitionSpec("pop"),
+                                  check_vma=False))
+        th = jax.device_put(th, NamedSharding(mesh, PartitionSpec("pop")))
     t0 = time.perf_counter()
     jax.block_until_ready(f(th))
     compile_s = time.perf_counter() - t0
@@ -66,8 +84,9 @@ def bench_mjx(ex, batch: int, reps: int = 3) -> dict:
         times.append(time.perf_counter() - t0)
     t = float(np.median(times))
     n_steps = int(round(ex.sim_cfg.duration_s / ex.gm.timestep))
-    return {"batch": batch, "wall_s": t, "compile_s": compile_s - t, "env_steps_s": batch * n_steps / t,
-            "sim_s_per_s": batch * ex.sim_cfg.duration_s / t, "peak_bytes": _peak_bytes()}
+    return {"batch": batch, "devices": devices, "wall_s": t, "compile_s": compile_s - t,
+            "env_steps_s": batch * n_steps / t, "sim_s_per_s": batch * ex.sim_cfg.duration_s / t,
+            "peak_bytes": _peak_bytes()}
 
 
 def bench_c(ex, batch: int, nthread: int) -> dict:
@@ -146,8 +165,17 @@ def _main(argv=None) -> int:
     ap.add_argument("--guard", type=int, default=0, help="accuracy guard on N parameter vectors")
     ap.add_argument("--guard-duration", type=float, default=2.0)
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--devices", type=int, default=1, metavar="N",
+                    help="also run each batch sharded over N local devices and report the scaling "
+                         "efficiency (on CPU, N virtual devices are created)")
     args = ap.parse_args(argv)
+    if args.devices < 1:
+        raise SystemExit("error: --devices needs N >= 1")
     setup_jax_env()
+    if args.devices > 1 and "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        # virtual CPU devices (only affects the host platform; GPUs are counted as they are)
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                                   f" --xla_force_host_platform_device_count={args.devices}").strip()
     import jax
     import mujoco
     from mujoco import mjx  # noqa: F401
@@ -180,6 +208,19 @@ def _main(argv=None) -> int:
         print(f"{b:>7} {r['compile_s']:>9.1f} {r['wall_s']:>8.3f} {r['env_steps_s']:>12.0f} "
               f"{r['sim_s_per_s']:>9.1f} {pk:>8}", flush=True)
     result = {"info": info, "mjx": rows}
+    if args.devices > 1:
+        n = args.devices
+        print(f"sharded over {n} devices ({[str(d) for d in jax.local_devices()[:n]]}):")
+        print(f"{'batch':>7} {'compile_s':>9} {'wall_s':>8} {'env-steps/s':>12} {'sim-s/s':>9} {'efficiency':>10}")
+        srows = []
+        for r1 in rows:
+            rn = bench_mjx(ex, r1["batch"], args.reps, devices=n)
+            rn["scaling_efficiency"] = rn["env_steps_s"] / (n * r1["env_steps_s"])
+            srows.append(rn)
+            print(f"{rn['batch']:>7} {rn['compile_s']:>9.1f} {rn['wall_s']:>8.3f} {rn['env_steps_s']:>12.0f} "
+                  f"{rn['sim_s_per_s']:>9.1f} {rn['scaling_efficiency']:>10.2f}", flush=True)
+        result["sharded"] = {"devices": n, "rows": srows,
+                             "definition": "env_steps_s(N devices) / (N * env_steps_s(1 device)), same total batch"}
     if not args.no_baseline:
         cb = args.c_batch or min(max(batches), 4096)
         c = bench_c(ex, cb, os.cpu_count() or 1)

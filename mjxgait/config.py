@@ -74,6 +74,7 @@ DEFAULTS: dict[str, Any] = {
         "generations": 6,
         "sigma_init": 0.5,
         "restarts": 0,
+        "devices": 1,               # shard the population over N local devices; 0 = all
         "checkpoint_every": 1,
         "refine_steps": 0,
         "refine_lr": 0.02,
@@ -102,7 +103,7 @@ def _walk(defaults: dict, given: dict, prefix: str, out: dict) -> None:
         dotted = f"{prefix}{key}"
         if key not in defaults:
             close = difflib.get_close_matches(key, list(defaults), n=1)
-            hint = f" (did you mean {prefix}{close[0]!r}?)" if close else ""
+            hint = f" (did you mean {prefix + close[0]!r}?)" if close else ""
             raise ConfigError(f"unknown config key {dotted!r}{hint}")
         ref = defaults[key]
         if isinstance(ref, dict) and dotted not in OPEN_TABLES:

@@ -17,17 +17,28 @@ State (:class:`RGState`, every field (..., 2)): V, y, dsig (the Hebbian offset o
 sigma_s = sigma_s_MLR(t) + dsig, so an MLR schedule sets sigma_s directly, as in §5.1/§5.2,
 while the learning rule adds to it), A_f, eps.
 
-Integrator: classical RK4 at the control tick (:func:`rk4`). With the §5.1 constants
-(sigma_f = 30, a stiff relaxation oscillator) RK4 at dt = 5 ms gives the same frequency as
-RK4 at 1 ms to < 0.05 % for sigma_s in [21, 200] (measured), and stays stable for the
-strongly damped branch (|lambda dt| ~ 0.3 << 2.8); semi-implicit Euler shifts the
-frequency by up to 1 % at 10 ms. RK4 costs 4 derivative calls of ~30 flops per
-half-centre, which is negligible next to the MJX step.
+Integrator: classical RK4 at the control tick (:func:`rk4`). With the single-joint
+constants (below) RK4 at dt = 5 and 10 ms gives the same frequency as RK4 at 1 ms to
+< 0.01 % for sigma_s in [21, 200]; explicit and semi-implicit Euler shift it by 0.2 % at
+5 ms and 0.4-0.5 % at 10 ms. With the stiff sigma_f = 30 (the value printed in §5.1,
+|lambda dt| ~ 0.3 << 2.8 at 5 ms) RK4 is equally exact. RK4 costs 4 derivative calls of
+~30 flops per half-centre, which is negligible next to the MJX step.
 
-Frequency law (§5.1, Eq. 5.1 sigma_s = 198.5 f^2 + 3.5), measured with this code (RK4 5 ms,
-40 s): sigma_s 21/30/50/75/100/150/200 -> -6.4/-4.0/-2.1/-1.25/-0.85/-0.46/-0.25 % from
-Eq. 5.1. The literal Eq. 2.7 fits sigma_s ~ 197 f^2 + 5.8; the deviation at the slow end is
-the model's, not the integrator's (RK4 at 1 ms and explicit Euler agree to 0.2 %).
+Frequency law (§5.1, Eq. 5.1 sigma_s = 198.5 f^2 + 3.5, stated for [0.1; 2] Hz). §5.1 says
+Eq. 2.7 with eps 0.1, tau_m 0.5, tau_s 10, A_f 1, sigma_f 30, W_o 0.1; with that sigma_f/W_o
+Eq. 2.7 as printed runs 6.4 % slow at sigma_s = 21 (fit 197.3 f^2 + 5.75), does not
+oscillate below sigma_s ~ 9 (0.14 Hz); no integrator, frequency measure (zero crossings
+of V or y, FFT) or run length fixes it, and only couplings other than the printed
+``-W_o V_other`` in dV (excitatory +W_o, or W_o inserted in the Eq. 2.4 form) get within 5 %.
+The Eq. 2.7 constants printed in §2.3.2 (sigma_f 3, W_o 0.2; tau_m, tau_s, A_f as in §5.1)
+reproduce Eq. 5.1: measured (RK4 5 ms, 40 s) sigma_s 21/30/50/75/100/150/200 ->
+-0.07/+0.01/+0.10/+0.16/+0.19/+0.22/+0.23 % from Eq. 5.1, fit 197.4 f^2 + 3.6 over
+0.1-2 Hz (within 0.3 % for sigma_s 10-800, 0.7 % at 8, 3.3 % at 6 = 0.11 Hz), oscillating
+down to 0.095 Hz (sigma_s = 5); among W_o in 0..0.3 at sigma_f 3 the printed 0.2 is the
+best match. We therefore read Eq. 5.1 as measured with those, and the single-joint
+architecture uses sigma_f 3, W_o 0.2 (:mod:`mjxgait.network`). The slope 198.5 ~
+4 pi^2 tau_m tau_s (= 197.4): for |sigma_f V / A_f| >> 1 the neuron is a damped linear
+oscillator of stiffness (1 + sigma_s) / (tau_m tau_s).
 
 Coupling terms of Eq. 2.8 (ambiguity resolved). As printed, the inhibition of a half-centre
 is ``-W_i y_self / (1 + exp(-rho_i y_other))``: it rescales the neuron's own velocity and,

@@ -18,10 +18,29 @@ Conventions
   ``restart_from`` with a fresh ``sigma_init``; ``restart_mode="ipop"`` doubles the
   population (Auger & Hansen 2005; one new compile per population size), ``"same"`` keeps it.
   The best-so-far is carried across restarts.
+- Devices (:class:`CMAConfig` ``devices``): with more than one device the fitness of a
+  generation is evaluated with ``jax.shard_map`` over a 1-D mesh (axis ``"pop"``): the
+  population axis is split into equal contiguous blocks, one per device, while ask, tell, the
+  failure handling and the best-so-far bookkeeping run replicated on every device (they are
+  cheap next to a rollout). Each candidate's fitness is computed by the same per-candidate
+  program as on one device, so a run is reproducible across device counts for the same seed
+  (``tests/test_distributed.py``). The population (and ``max_population``) must be a multiple
+  of the device count. On a CPU host, virtual devices come from
+  ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` set before jax is imported.
+
+  Several hosts (not exercised by the tests): start one process per host, call
+  :func:`mjxgait.distributed.init_distributed_from_env` (``jax.distributed.initialize``)
+  before anything else touches jax, and pass ``mesh=jax.sharding.Mesh(np.array(jax.devices()),
+  ("pop",))`` -- the same mesh over the *global* device list -- to :func:`make_generation` /
+  :func:`run_cmaes` in every process, with the same config and seed. Every process then runs
+  the same replicated ask/tell and its own slice of the population; the generation's outputs
+  are fully replicated, so every process sees the same state and stats. Only process 0
+  (``jax.process_index() == 0``) should write ``out_dir``; the others pass ``out_dir=None``.
 """
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import os
@@ -35,6 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from evosax.algorithms import CMA_ES, Sep_CMA_ES
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjxgait.params import ParamSpec
 
@@ -69,7 +89,10 @@ class CMAConfig:
     clipped into ``[m, 1 - m]`` so a default on a bound still lets the search move.
     ``chunk``: evaluate the population in blocks of this many candidates with ``lax.map``
     (bounded memory); None = all at once. evosax's recombination weights are the fixed log
-    weights over the best half, so no elite-ratio knob is exposed."""
+    weights over the best half, so no elite-ratio knob is exposed.
+    ``devices``: evaluate the population sharded over this many local devices (module
+    docstring); None or 1 = one device, no sharding (the default); 0 = all local devices.
+    Not part of :meth:`fingerprint`, so a resumed run may use another device count."""
 
     population: int = 32
     generations: int = 100
@@ -86,6 +109,7 @@ class CMAConfig:
     init_margin: float = 0.02
     chunk: int | None = None
     target: float | None = None      # stop once best_so_far >= target
+    devices: int | None = None       # None/1 = one device; 0 = all local devices; N = N local devices
 
     def __post_init__(self):
         if self.strategy not in ("cma", "sep_cma"):
@@ -100,6 +124,29 @@ class CMAConfig:
             raise ValueError("CMAConfig: need sigma_init > 0 and 0 <= init_margin < 0.5")
         if self.chunk is not None and self.chunk < 1:
             raise ValueError("CMAConfig.chunk must be >= 1 or None")
+        if self.devices is not None:
+            if isinstance(self.devices, bool) or not isinstance(self.devices, (int, np.integer)) or self.devices < 0:
+                raise ValueError(f"CMAConfig.devices must be None or an integer >= 0, got {self.devices!r}")
+            if self.devices > 1:
+                _check_divisible(self.population, self.devices, "population")
+                if self.max_population is not None:
+                    _check_divisible(self.max_population, self.devices, "max_population")
+
+    def resolve_devices(self) -> list:
+        """The local devices the population is sharded over (one entry = no sharding).
+        Raises ValueError if more devices are asked for than exist."""
+        local = jax.local_devices()
+        n = 1 if self.devices is None else (len(local) if self.devices == 0 else int(self.devices))
+        if n > len(local):
+            raise ValueError(f"CMAConfig.devices={n} but only {len(local)} local "
+                             f"{local[0].platform} device(s) exist (on CPU set XLA_FLAGS="
+                             f"--xla_force_host_platform_device_count={n} before starting)")
+        return local[:n]
+
+    def mesh(self) -> Mesh | None:
+        """1-D mesh (axis ``"pop"``) over :meth:`resolve_devices`, or None for one device."""
+        devs = self.resolve_devices()
+        return Mesh(np.array(devs), (POP_AXIS,)) if len(devs) > 1 else None
 
     def stall_horizon(self, n_free: int, population: int) -> int:
         if self.stall_generations is not None:
@@ -108,7 +155,16 @@ class CMAConfig:
 
     def fingerprint(self) -> dict:
         """Fields that must match for a resume (run length, target and chunking may change)."""
-        return {k: v for k, v in asdict(self).items() if k not in ("generations", "target", "chunk")}
+        return {k: v for k, v in asdict(self).items() if k not in ("generations", "target", "chunk", "devices")}
+
+
+POP_AXIS = "pop"
+
+
+def _check_divisible(population: int, n_devices: int, what: str = "population") -> None:
+    if population % n_devices:
+        raise ValueError(f"{what} {population} is not divisible by the {n_devices} devices it is "
+                         f"sharded over; choose a multiple of {n_devices} (or fewer devices)")
 
 
 class OptState(NamedTuple):
@@ -181,23 +237,51 @@ def _evaluate(fitness_fn, theta, chunk, per_candidate):
     return fit, failed
 
 
+def _local_block_evaluate(fitness_fn, chunk, per_candidate, n_devices: int):
+    """Inside ``shard_map``: ``theta (pop, n)`` (replicated) -> this device's block of
+    ``pop / n_devices`` candidates evaluated, then all-gathered, so every device holds the
+    whole ``(fit, failed)`` in population order."""
+    def evaluate(theta):
+        block = theta.shape[0] // n_devices
+        start = jax.lax.axis_index(POP_AXIS) * block
+        local = jax.lax.dynamic_slice_in_dim(theta, start, block, axis=0)
+        fit, failed = _evaluate(fitness_fn, local, chunk, per_candidate)
+        return (jax.lax.all_gather(fit, POP_AXIS, tiled=True),
+                jax.lax.all_gather(failed, POP_AXIS, tiled=True))
+    return evaluate
+
+
 def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
-                    population: int | None = None, per_candidate: bool = False):
+                    population: int | None = None, per_candidate: bool = False,
+                    mesh: Mesh | None = None):
     """Jitted ``generation(opt_state, key) -> (opt_state, GenStats)``: ask -> fitness -> tell.
 
     ``fitness_fn`` maps ``theta (pop, n_free)`` (or ``(n_free,)`` if ``per_candidate``) to
     fitness (higher = better), optionally with a failed mask (module docstring). Population
     defaults to ``cfg.population``; the state must come from :func:`init_state` with the same.
+    ``mesh``: a 1-D mesh with axis ``"pop"`` to shard the evaluation over (default:
+    ``cfg.mesh()``, i.e. ``cfg.devices`` local devices; a mesh over ``jax.devices()`` for
+    several hosts, module docstring). With a mesh, ``fitness_fn`` sees ``pop / n_devices``
+    candidates per call and the state and stats are replicated over the mesh.
     """
     pop = int(population or cfg.population)
     es, params = _strategy(cfg, spec.n_free, pop)
     lo, hi = jnp.asarray(spec.lower()), jnp.asarray(spec.upper())
+    mesh = cfg.mesh() if mesh is None else mesh
+    if mesh is not None and mesh.axis_names != (POP_AXIS,):
+        raise ValueError(f"make_generation: mesh must be 1-D with axis {POP_AXIS!r}, got {mesh.axis_names}")
+    if mesh is not None and mesh.size > 1:
+        _check_divisible(pop, mesh.size)
+        evaluate = _local_block_evaluate(fitness_fn, cfg.chunk, per_candidate, mesh.size)
+    else:
+        mesh = None
+        evaluate = functools.partial(_evaluate, fitness_fn, chunk=cfg.chunk, per_candidate=per_candidate)
 
     def generation(state: OptState, key):
         k_ask, k_tell = jax.random.split(key)
         z, es_asked = es.ask(k_ask, state.es, params)
         theta = to_bounded(z, lo, hi)
-        fit, failed = _evaluate(fitness_fn, theta, cfg.chunk, per_candidate)
+        fit, failed = evaluate(theta)
         ok = ~failed
         any_ok = jnp.any(ok)
         worst = jnp.min(jnp.where(ok, fit, jnp.inf))
@@ -215,8 +299,18 @@ def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
                          es_new.std, to_bounded(es_new.mean, lo, hi))
         return OptState(es_new, best_theta, best_fit), stats
 
-    fn = jax.jit(generation)
+    if mesh is None:
+        fn = jax.jit(generation)
+    else:
+        # The whole generation is one per-device program: ask, tell and the bookkeeping run
+        # replicated (identical inputs -> identical outputs on every device, no partitioner
+        # choices that could reorder the tell's reductions); only the fitness is split.
+        rep = NamedSharding(mesh, PartitionSpec())
+        body = jax.shard_map(generation, mesh=mesh, in_specs=(PartitionSpec(), PartitionSpec()),
+                             out_specs=PartitionSpec(), check_vma=False)
+        fn = jax.jit(body, in_shardings=rep, out_shardings=rep)
     fn.population = pop
+    fn.mesh = mesh
     return fn
 
 
@@ -268,7 +362,8 @@ class CMAResult(NamedTuple):
 
 def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=None,
               checkpoint_every: int = 10, resume: bool | str = False, callback=None,
-              progress: bool = True, theta0=None, per_candidate: bool = False) -> CMAResult:
+              progress: bool = True, theta0=None, per_candidate: bool = False,
+              mesh: Mesh | None = None) -> CMAResult:
     """Run CMA-ES for ``cfg.generations`` generations (one jitted call each).
 
     With ``out_dir``: ``history.csv`` (HISTORY_COLUMNS; ``wall_s`` cumulative, including time
@@ -276,15 +371,19 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
     ``best_params.json``. ``resume=True`` continues from ``out_dir/checkpoint.npz``
     bit-identically to an uninterrupted run (``"auto"``: only if it exists). ``callback(gen,
     stats, state)`` after each generation (``gen`` = generations done); returning True stops.
+    ``mesh``: see :func:`make_generation` (default ``cfg.mesh()`` from ``cfg.devices``); the
+    result is the same for any device count.
     """
     n = spec.n_free
     out = Path(out_dir) if out_dir is not None else None
     ckpt = out / "checkpoint.npz" if out is not None else None
     gens = {}
+    mesh = cfg.mesh() if mesh is None else mesh
 
     def gen_fn(pop):
         if pop not in gens:
-            gens[pop] = make_generation(fitness_fn, spec, cfg, population=pop, per_candidate=per_candidate)
+            gens[pop] = make_generation(fitness_fn, spec, cfg, population=pop, per_candidate=per_candidate,
+                                        mesh=mesh)
         return gens[pop]
 
     base_mean = spec.defaults(free_only=True) if theta0 is None else np.asarray(theta0, np.float32)

@@ -56,7 +56,14 @@ def _main(argv=None) -> int:
                     help="continue a killed run from DIR/checkpoint.npz (uses DIR/config.toml)")
     ap.add_argument("--no-video", action="store_true")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument("--devices", type=int, default=None, metavar="N",
+                    help="shard each generation's population over N local devices (0 = all; "
+                         "overrides optimizer.devices; the population must be a multiple of N; "
+                         "a resume may change it). On CPU, virtual devices need XLA_FLAGS="
+                         "--xla_force_host_platform_device_count=N")
     args = ap.parse_args(argv)
+    if args.devices is not None:
+        args.overrides = list(args.overrides) + [f"optimizer.devices={args.devices}"]
     setup_jax_env()
     from .config import ConfigError, load_config, to_toml
     from .experiment import build_experiment
@@ -76,18 +83,28 @@ def _main(argv=None) -> int:
         out = args.out or Path("runs") / f"{cfg['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
         if (out / "checkpoint.npz").exists():
             raise ConfigError(f"{out} already holds a run; use --resume {out} or another --out")
+    o = cfg["optimizer"]
+    if o["devices"] < 0:
+        raise ConfigError(f"optimizer.devices must be >= 0 (0 = all local devices), got {o['devices']}")
+    try:                              # devices is not in the resume fingerprint: may change
+        cma = CMAConfig(population=o["population"], generations=o["generations"], sigma_init=o["sigma_init"],
+                        strategy=o["strategy"], restarts=o["restarts"], seed=cfg["seed"],
+                        chunk=cfg["sim"]["chunk"] or None, devices=o["devices"])
+        n_dev = len(cma.resolve_devices())
+        if n_dev > 1 and o["population"] % n_dev:
+            raise ValueError(f"population {o['population']} is not divisible by the {n_dev} devices "
+                             f"it is sharded over; choose a multiple of {n_dev} (or fewer devices)")
+    except ValueError as e:
+        raise ConfigError(f"optimizer.devices / optimizer.population: {e}") from None
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(to_toml(cfg))
 
     t0 = time.perf_counter()
     ex = build_experiment(cfg)
-    o = cfg["optimizer"]
-    cma = CMAConfig(population=o["population"], generations=o["generations"], sigma_init=o["sigma_init"],
-                    strategy=o["strategy"], restarts=o["restarts"], seed=cfg["seed"],
-                    chunk=cfg["sim"]["chunk"] or None)
     if not args.quiet:
         print(f"[mjxgait] {cfg['name']}: {cfg['controller']['arch']} controller, {ex.spec.n_free} free "
-              f"parameters, population {cma.population} x {cma.generations} generations, "
+              f"parameters, population {cma.population} x {cma.generations} generations"
+              f"{f' on {n_dev} devices' if n_dev > 1 else ''}, "
               f"{cfg['duration_s']} s per rollout -> {out}", flush=True)
     res = run_cmaes(ex.fitness, ex.spec, cma, out_dir=out, checkpoint_every=o["checkpoint_every"],
                     resume=args.resume is not None, progress=not args.quiet)

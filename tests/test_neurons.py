@@ -7,7 +7,8 @@ import pytest
 from mjxgait.neurons import RGParams, RGState, mn, pf, rg_deriv, rg_vdp_deriv, rk4, sn
 
 DT = 0.005
-P51 = RGParams(tau_m=0.5, tau_s=10.0, sigma_f=30.0, W_o=0.1)          # §5.1 constants
+P51 = RGParams(tau_m=0.5, tau_s=10.0, sigma_f=3.0, W_o=0.2)           # single joint (§5.1, see below)
+P51_PRINTED = RGParams(tau_m=0.5, tau_s=10.0, sigma_f=30.0, W_o=0.1)  # sigma_f, W_o as printed in §5.1
 P232 = RGParams(tau_m=0.35, tau_s=3.5, sigma_f=3.0, W_i=0.124, W_c=0.16, rho_i=0.1,
                 rho_c=0.1, mu=1e-6, nu=20.0, lam=1.0, xi=1.0)          # §2.3.2 constants
 
@@ -30,12 +31,12 @@ def corr(a, b):
 
 
 @jax.jit
-def _run_vdp(sigmas):
-    """Eq. 2.7 pairs, one per sigma_s, 40 s, §5.1 constants, no i_inj. Returns V (T, n, 2)."""
+def _run_vdp(sigmas, params=P51):
+    """Eq. 2.7 pairs, one per sigma_s, 40 s, single-joint constants, no i_inj. Returns V (T, n, 2)."""
     n = sigmas.shape[0]
     s = RGState(jnp.tile(jnp.array([1.0, -1.0]), (n, 1)), jnp.tile(jnp.array([6.0, -6.0]), (n, 1)),
                 jnp.zeros((n, 2)), jnp.ones((n, 2)), jnp.full((n, 2), 0.1))
-    f = lambda s, t: rg_vdp_deriv(s, P51, sigmas, jnp.zeros(n))
+    f = lambda s, t: rg_vdp_deriv(s, params, sigmas, jnp.zeros(n))
     def body(s, k):
         s = rk4(f, s, k * DT, DT)
         return s, s.V
@@ -51,15 +52,27 @@ def vdp_runs():
 
 
 def test_eq51_frequency_law(vdp_runs):
-    """§5.1: f follows Eq. 5.1. Measured (RK4, 5 ms): within 5 % for sigma_s >= 30; at
-    sigma_s = 21 the literal Eq. 2.7 runs 6.4 % slow (0.278 vs 0.297 Hz) — the thesis calls
-    Eq. 5.1 an approximation; RK4 at 1 ms gives the same, so it is not integration error."""
+    """§5.1: f follows Eq. 5.1 within 5 % for sigma_s in [21, 200] (measured with RK4 5 ms:
+    -0.07 % at 21 to +0.23 % at 200).
+
+    Constants: tau_m, tau_s, A_f of §5.1 with sigma_f = 3, W_o = 0.2 (the Eq. 2.7 constants of
+    §2.3.2). With the sigma_f = 30, W_o = 0.1 printed in §5.1, Eq. 2.7 runs 6.4 % slow at
+    sigma_s = 21 (0.278 vs 0.297 Hz; -4.0 % at 30, -0.27 % at 200; fit 197.3 f^2 + 5.75) and
+    does not oscillate below 0.14 Hz although §5.1 states Eq. 5.1 for [0.1; 2] Hz. That residual
+    is not integration error (RK4 1 ms and Euler agree to 0.2 %), nor the frequency measure
+    (zero crossings of V or y, long FFT agree; V feeds no joint feedback in §5.1). The §2.3.2
+    pair matches Eq. 5.1 over 0.1-2 Hz (fit 197.4 f^2 + 3.6), so we read Eq. 5.1 as measured
+    with it; the printed pair is kept below as a regression check of that residual."""
     errs = {}
     for k, sig in enumerate(SIGMAS):
         f = freq(vdp_runs[:, k, 0])
         errs[sig] = (f - eq51(sig)) / eq51(sig)
     for sig, e in errs.items():
-        assert abs(e) < (0.07 if sig < 30 else 0.05), (sig, e)
+        assert abs(e) < 0.05, (sig, e)
+    # the sigma_f/W_o printed in §5.1: within 5 % only from sigma_s = 30, 5-7 % slow at 21
+    printed = np.asarray(_run_vdp(jnp.array([21.0, 30.0], jnp.float32), P51_PRINTED))
+    e21, e30 = ((freq(printed[:, k, 0]) - eq51(s)) / eq51(s) for k, s in enumerate((21.0, 30.0)))
+    assert -0.07 < e21 < -0.05 and abs(e30) < 0.05, (e21, e30)
     # frequency increases monotonically with sigma_s
     fs = [freq(vdp_runs[:, k, 0]) for k in range(len(SIGMAS))]
     assert np.all(np.diff(fs) > 0)
