@@ -9,6 +9,9 @@ rollout (:mod:`mjxgait.sim`), gait analysis and scores (:mod:`mjxgait.gait`,
 import os as _os
 
 _os.environ.setdefault("MUJOCO_GL", "egl")   # headless rendering; must precede `import mujoco`
+from .cli import setup_jax_env as _setup_jax_env  # noqa: E402
+
+_setup_jax_env()   # CPU scheduler fix + persistent compilation cache, before jax is imported
 
 from .types import (JOINT_NAMES, MUSCLE_NAMES, MUSCLES_PER_LEG, N_JOINTS, N_MUSCLES,  # noqa: E402
                     Sensors, Trajectory)

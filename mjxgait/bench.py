@@ -66,7 +66,9 @@ def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
         local = jax.local_devices()
         if devices > len(local):
-            raise SystemExit(f"error: --devices {devices} but only {len(local)} local device(s)")
+            raise SystemExit(f"error: --devices {devices} but only {len(local)} local device(s); on CPU "
+                             f"start with XLA_FLAGS=--xla_force_host_platform_device_count={devices} "
+                             f"(jax may already be initialised when the flag is added here)")
         if batch % devices:
             raise SystemExit(f"error: batch {batch} is not divisible by --devices {devices}")
         mesh = Mesh(np.array(local[:devices]), ("pop",))

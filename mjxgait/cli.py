@@ -10,7 +10,9 @@ from pathlib import Path
 def setup_jax_env() -> None:
     """Persistent compilation cache and the CPU scheduler fix (SPEC: MJX facts), set before
     jax is imported by the commands."""
-    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
+    flag = "--xla_cpu_enable_concurrency_optimized_scheduler=false"   # large CPU batches deadlock without it
+    if flag not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + flag).strip()
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path.home() / ".cache" / "mjxgait" / "jax"))
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 

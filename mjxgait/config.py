@@ -72,7 +72,8 @@ DEFAULTS: dict[str, Any] = {
         "strategy": "cma",          # "cma" | "sep_cma"
         "population": 16,
         "generations": 6,
-        "sigma_init": 0.5,
+        "sigma_init": 0.15,         # initial step, fraction of each parameter range
+        "bounds": "reflect",        # "reflect" | "sigmoid" (mjxgait.optimize)
         "restarts": 0,
         "devices": 1,               # shard the population over N local devices; 0 = all
         "checkpoint_every": 1,
@@ -93,6 +94,7 @@ CHOICES = {
     "controller.arch": ("openloop", "single_joint", "joint6", "muscle8", "phase4", "reflex"),
     "objective.signals": ("joints", "joints+emg"),
     "optimizer.strategy": ("cma", "sep_cma"),
+    "optimizer.bounds": ("reflect", "sigmoid"),
 }
 POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "optimizer.population",
             "optimizer.sigma_init", "objective.n_periods", "objective.n_shifts"}

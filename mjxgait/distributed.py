@@ -18,7 +18,10 @@ virtual CPU devices of one process; see :mod:`mjxgait.optimize`, "Devices"):
    with the same config and seed everywhere. The population must be a multiple of
    ``len(jax.devices())``. Ask/tell run replicated on every device, each device evaluates its
    block of the population, the blocks are all-gathered, so every process holds the same
-   (fully replicated) state and statistics; only process 0 writes files.
+   (fully replicated) state and statistics; only process 0 writes files. Untested here (one
+   host only): if ``jit`` refuses the process-local initial state/key for the global mesh,
+   convert them first with ``jax.experimental.multihost_utils.host_local_array_to_global_array``
+   (spec ``PartitionSpec()``), the same on every process.
 
 Without the environment variables nothing happens and jax stays a single process (the
 default for every command of the package).

@@ -64,6 +64,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 ALPHA0 = 6.0          # Eq. 2.9 substitution theta = alpha0 / alpha + theta0 (§2.3.3.1)
 A_F_MIN = 0.1         # floor of the learned amplitude A_f (division and stiffness guard)
@@ -102,7 +103,7 @@ class RGParams(NamedTuple):
     xi: jax.Array = 1.0        # epsilon adaptation tanh gain
 
 
-_SIGN = jnp.array([1.0, -1.0], jnp.float32)   # +i_inj to F, -i_inj to E (Eq. 2.7 note)
+_SIGN = np.array([1.0, -1.0], np.float32)    # +i_inj to F, -i_inj to E (Eq. 2.7 note); numpy: no backend init at import
 
 
 def _slow_current(V, y, A_f, sigma_s, p: RGParams):

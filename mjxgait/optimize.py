@@ -3,9 +3,14 @@
 Conventions
 - ``theta``: free parameter vector ``(n_free,)`` inside the box ``[lower, upper]`` of a
   :class:`~mjxgait.params.ParamSpec`. The optimisers work on an unbounded ``z`` with
-  ``theta = lower + (upper - lower) * sigmoid(z)`` (:func:`to_bounded`), so every candidate
-  respects the bounds by construction. ``sigma_init`` is in z units: near the box centre
-  ``d theta / d z = (upper - lower) / 4``, so ``sigma_init = 0.5`` spreads ~1/8 of the range.
+  ``theta = lower + (upper - lower) * b(z)``, so every candidate respects the bounds by
+  construction. CMA-ES uses ``bounds="reflect"`` (default): ``b`` is the triangle wave
+  (:func:`reflect_unit`), z is the normalised box position, mirrored at the bounds, and
+  ``sigma_init`` is a fraction of each range. ``bounds="sigmoid"`` (:func:`to_bounded`)
+  is smooth but flat far from the centre: on a GPU ``muscle8_walk`` sweep (population
+  2048) its step size grew from 0.38 to 99 in 30 generations while the best stalled, the
+  mean drifting along the saturated plateau; reflection has no plateau. Gradient
+  refinement (:func:`refine`) keeps the smooth sigmoid map.
 - Fitness: **higher is better** (thesis objectives are converted by the caller).
   evosax minimises, so it is told ``-fitness``. ``fitness_fn(theta (pop, n_free)) -> (pop,)``
   or ``-> (fitness (pop,), failed (pop,) bool)``. NaN/inf or ``failed`` marks a failed
@@ -86,6 +91,30 @@ def to_unbounded(theta, lower, upper, eps: float = 1e-6):
     return jnp.log(u) - jnp.log1p(-u)
 
 
+def reflect_unit(z):
+    """Triangle wave of period 2 mapping R onto [0, 1] (identity on [0, 1], mirrored
+    beyond): the reflection boundary handling of CMA-ES."""
+    u = jnp.mod(jnp.asarray(z, jnp.float32), 2.0)
+    return jnp.where(u > 1.0, 2.0 - u, u)
+
+
+def _box_maps(bounds: str, lower, upper):
+    """(z -> theta, theta -> z) for the CMA search space."""
+    if bounds == "sigmoid":
+        return (lambda z: to_bounded(z, lower, upper)), (lambda th: to_unbounded(th, lower, upper))
+    lower, upper = jnp.asarray(lower, jnp.float32), jnp.asarray(upper, jnp.float32)
+    width = upper - lower
+    safe = jnp.where(width > 0, width, 1.0)
+
+    def fwd(z):
+        return jnp.clip(lower + width * reflect_unit(z), lower, upper)
+
+    def inv(th):
+        return jnp.where(width > 0, (jnp.asarray(th, jnp.float32) - lower) / safe, 0.5)
+
+    return fwd, inv
+
+
 # -- configuration and state ----------------------------------------------------------------
 @dataclass(frozen=True)
 class CMAConfig:
@@ -101,7 +130,8 @@ class CMAConfig:
 
     population: int = 32
     generations: int = 100
-    sigma_init: float = 0.5
+    sigma_init: float = 0.2          # fraction of each range ("reflect"), z units ("sigmoid")
+    bounds: str = "reflect"          # "reflect" | "sigmoid" (see module docstring)
     strategy: str = "cma"            # "cma" | "sep_cma"
     restarts: int = 0                # maximum number of restarts
     restart_mode: str = "ipop"       # "ipop" (double population) | "same"
@@ -119,6 +149,8 @@ class CMAConfig:
     def __post_init__(self):
         if self.strategy not in ("cma", "sep_cma"):
             raise ValueError(f"CMAConfig.strategy must be 'cma' or 'sep_cma', got {self.strategy!r}")
+        if self.bounds not in ("reflect", "sigmoid"):
+            raise ValueError(f"CMAConfig.bounds must be 'reflect' or 'sigmoid', got {self.bounds!r}")
         if self.restart_mode not in ("ipop", "same"):
             raise ValueError(f"CMAConfig.restart_mode must be 'ipop' or 'same', got {self.restart_mode!r}")
         if self.restart_from not in ("init", "best", "random"):
@@ -217,7 +249,7 @@ def init_state(spec: ParamSpec, cfg: CMAConfig, *, theta0=None, population: int 
     m = cfg.init_margin
     theta0 = np.clip(theta0, lo + m * (hi - lo), hi - m * (hi - lo))
     es, params = _strategy(cfg, spec.n_free, population or cfg.population)
-    es_state = es.init(jax.random.PRNGKey(0), to_unbounded(theta0, lo, hi), params)  # key unused by CMA init
+    es_state = es.init(jax.random.PRNGKey(0), _box_maps(cfg.bounds, lo, hi)[1](theta0), params)  # key unused
     if best is None:
         best = (np.full(spec.n_free, np.nan, np.float32), np.float32(-np.inf))
     return _strong(OptState(es_state, jnp.asarray(best[0], jnp.float32), jnp.asarray(best[1], jnp.float32)))
@@ -272,6 +304,7 @@ def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
     pop = int(population or cfg.population)
     es, params = _strategy(cfg, spec.n_free, pop)
     lo, hi = jnp.asarray(spec.lower()), jnp.asarray(spec.upper())
+    box, _ = _box_maps(cfg.bounds, lo, hi)
     mesh = cfg.mesh() if mesh is None else mesh
     if mesh is not None and mesh.axis_names != (POP_AXIS,):
         raise ValueError(f"make_generation: mesh must be 1-D with axis {POP_AXIS!r}, got {mesh.axis_names}")
@@ -285,7 +318,7 @@ def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
     def generation(state: OptState, key):
         k_ask, k_tell = jax.random.split(key)
         z, es_asked = es.ask(k_ask, state.es, params)
-        theta = to_bounded(z, lo, hi)
+        theta = box(z)
         fit, failed = evaluate(theta)
         ok = ~failed
         any_ok = jnp.any(ok)
@@ -301,7 +334,7 @@ def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
         n_ok = jnp.sum(ok)
         mean = jnp.where(any_ok, jnp.sum(jnp.where(ok, fit, 0.0)) / jnp.maximum(n_ok, 1), jnp.nan)
         stats = GenStats(masked[i], mean, jnp.sum(failed).astype(jnp.int32), best_theta, best_fit,
-                         es_new.std, to_bounded(es_new.mean, lo, hi))
+                         es_new.std, box(es_new.mean))
         return OptState(es_new, best_theta, best_fit), stats
 
     if mesh is None:

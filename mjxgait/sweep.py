@@ -87,7 +87,7 @@ def _main(argv=None) -> int:
     if o["devices"] < 0:
         raise ConfigError(f"optimizer.devices must be >= 0 (0 = all local devices), got {o['devices']}")
     try:                              # devices is not in the resume fingerprint: may change
-        cma = CMAConfig(population=o["population"], generations=o["generations"], sigma_init=o["sigma_init"],
+        cma = CMAConfig(population=o["population"], generations=o["generations"], sigma_init=o["sigma_init"], bounds=o["bounds"],
                         strategy=o["strategy"], restarts=o["restarts"], seed=cfg["seed"],
                         chunk=cfg["sim"]["chunk"] or None, devices=o["devices"])
         n_dev = len(cma.resolve_devices())

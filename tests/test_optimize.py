@@ -78,24 +78,25 @@ def test_sep_cma_improves_sphere():
     assert "C" in type(r.state.es).__dataclass_fields__ and r.state.es.C.shape == (10,)   # diagonal
 
 
-def test_bounds_never_violated(spec6):
+@pytest.mark.parametrize("bounds, sigma, gens, atol", [("sigmoid", 3.0, 30, 1e-2), ("reflect", 0.3, 60, 5e-2)])
+def test_bounds_never_violated(spec6, bounds, sigma, gens, atol):
     lo, hi = spec6.lower(), spec6.upper()
 
     def push_out(theta):                  # optimum far outside the box; flag any violation as failed
         out = jnp.any(theta < lo, -1) | jnp.any(theta > hi, -1)
         return jnp.sum(theta * jnp.array([-50.0, 50, -50, 50, -50, 50]), -1), out
 
-    cfg = CMAConfig(population=16, generations=30, sigma_init=3.0)
+    cfg = CMAConfig(population=16, generations=gens, sigma_init=sigma, bounds=bounds)
     gen = make_generation(push_out, spec6, cfg)
     state, key = init_state(spec6, cfg), jax.random.PRNGKey(0)
-    for _ in range(30):
+    for _ in range(gens):
         key, k = jax.random.split(key)
         state, st = gen(state, k)
         assert int(st.n_failed) == 0
         assert np.all(np.asarray(st.center) >= lo) and np.all(np.asarray(st.center) <= hi)
     bt = np.asarray(state.best_theta)
     assert np.all(bt >= lo) and np.all(bt <= hi)
-    assert np.allclose(bt, [-3, 5, -3, 5, -3, 5], atol=1e-2)        # it does reach the bounds
+    assert np.allclose(bt, [-3, 5, -3, 5, -3, 5], atol=atol)        # it does reach the bounds
 
 
 def test_nan_half_population_keeps_state_finite(spec6):
