@@ -60,7 +60,7 @@ DEFAULTS: dict[str, Any] = {
     },
     "objective": {
         "weights": {"xcorr": 1.0, "distance": 0.05},   # open table, see mjxgait.objectives
-        "signals": "joints",        # "joints" | "joints+emg"
+        "signals": "joints",        # "joints" | "joints+emg" | "joints+grf" | "joints+emg+grf"
         "period_min": 0.8,
         "period_max": 2.0,
         "n_periods": 25,
@@ -77,6 +77,7 @@ DEFAULTS: dict[str, Any] = {
         "restarts": 0,
         "devices": 1,               # shard the population over N local devices; 0 = all
         "checkpoint_every": 1,
+        "init": "defaults",         # initial mean: "defaults" | "shipped" (sweeps/params/<name>.json)
         "refine_steps": 0,
         "refine_lr": 0.02,
         "refine_clip": 1.0,
@@ -92,9 +93,10 @@ DEFAULTS: dict[str, Any] = {
 OPEN_TABLES = {"controller.options", "mlr.schedules", "objective.weights"}
 CHOICES = {
     "controller.arch": ("openloop", "single_joint", "joint6", "muscle8", "phase4", "reflex"),
-    "objective.signals": ("joints", "joints+emg"),
+    "objective.signals": ("joints", "joints+emg", "joints+grf", "joints+emg+grf"),
     "optimizer.strategy": ("cma", "sep_cma"),
     "optimizer.bounds": ("reflect", "sigmoid"),
+    "optimizer.init": ("defaults", "shipped"),
 }
 POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "optimizer.population",
             "optimizer.sigma_init", "objective.n_periods", "objective.n_shifts"}

@@ -54,8 +54,11 @@ def make_controller_from_config(cfg: dict):
 
 def xcorr_signal_names(cfg: dict, reference: Reference) -> tuple[str, ...]:
     names = list(JOINT_NAMES)
-    if cfg["objective"]["signals"] == "joints+emg":
+    parts = cfg["objective"]["signals"].split("+")
+    if "emg" in parts:
         names += [f"emg.{m}" for m in MUSCLE_NAMES if f"emg.{m}" in reference.signal_names]
+    if "grf" in parts:
+        names += ["grf.vertical_r", "grf.vertical_l"]
     return tuple(names)
 
 

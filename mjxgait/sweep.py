@@ -106,8 +106,13 @@ def _main(argv=None) -> int:
               f"parameters, population {cma.population} x {cma.generations} generations"
               f"{f' on {n_dev} devices' if n_dev > 1 else ''}, "
               f"{cfg['duration_s']} s per rollout -> {out}", flush=True)
+    theta0 = None
+    if o["init"] == "shipped":
+        if not ex.shipped_params_path().is_file():
+            raise ConfigError(f"optimizer.init = 'shipped' but {ex.shipped_params_path()} does not exist")
+        theta0 = ex.initial_theta()
     res = run_cmaes(ex.fitness, ex.spec, cma, out_dir=out, checkpoint_every=o["checkpoint_every"],
-                    resume=args.resume is not None, progress=not args.quiet)
+                    resume=args.resume is not None, progress=not args.quiet, theta0=theta0)
     theta = np.asarray(res.best_theta)
     refine_info = None
     if o["refine_steps"] > 0 and np.all(np.isfinite(theta)):
