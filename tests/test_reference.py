@@ -12,8 +12,10 @@ import pytest
 from mjxgait import reference as R
 from mjxgait.types import JOINT_NAMES, MUSCLE_NAMES
 
-SHARED = Path("/work/shared/data")
 ROOT = Path(__file__).resolve().parents[1]
+# the project's shared folder sits beside the checkout (also in CI)
+SHARED = next((p for p in (ROOT.parent / "shared" / "data", Path("/work/shared/data")) if p.is_dir()),
+              ROOT.parent / "shared" / "data")
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +69,7 @@ def test_shipped_reference_without_shared_data(tmp_path):
     code = textwrap.dedent("""
         import sys
         def hook(ev, args):
-            if ev == "open" and args and "/work/shared" in str(args[0]):
+            if ev == "open" and args and "shared/data" in str(args[0]):
                 raise PermissionError("shared data hidden: " + str(args[0]))
         sys.addaudithook(hook)
         import numpy as np
