@@ -41,7 +41,11 @@ def _experiment(config, overrides, duration):
 def _thetas(ex, n, seed=0, scale=0.05):
     rng = np.random.default_rng(seed)
     lo, hi = ex.spec.lower(), ex.spec.upper()
-    base = ex.initial_theta()
+    from .params import ParamError
+    try:
+        base = ex.initial_theta()          # shipped parameters of the config, if they fit
+    except ParamError:
+        base = ex.spec.defaults(free_only=True)
     th = base + scale * (hi - lo) * rng.standard_normal((n, len(base)))
     th[0] = base
     return np.clip(th, lo, hi).astype(np.float32)
@@ -61,8 +65,15 @@ def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
     import jax
     import jax.numpy as jnp
     th = jnp.asarray(_thetas(ex, batch))
-    f = jax.jit(lambda t: ex.rollout(t).metrics.distance_m)
-    if devices > 1:
+    def run(t):
+        # return a checksum of the whole trajectory so XLA cannot drop the 100-Hz recording
+        r = ex.rollout(t)
+        rec = sum(jnp.sum(x.astype(jnp.float32).reshape(x.shape[0], -1), -1)
+                  for x in jax.tree_util.tree_leaves((r.traj, r.aux, r.qpos)))
+        return r.metrics.distance_m, rec                       # both (batch,)
+
+    f = jax.jit(run)
+    if devices > 1:  # noqa: SIM108
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
         local = jax.local_devices()
         if devices > len(local):
@@ -72,8 +83,8 @@ def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
         if batch % devices:
             raise SystemExit(f"error: batch {batch} is not divisible by --devices {devices}")
         mesh = Mesh(np.array(local[:devices]), ("pop",))
-        f = jax.jit(jax.shard_map(lambda t: ex.rollout(t).metrics.distance_m, mesh=mesh,
-                                  in_specs=PartitionSpec("pop"), out_specs=PartitionSpec("pop"),
+        f = jax.jit(jax.shard_map(run, mesh=mesh,
+                                  in_specs=PartitionSpec("pop"), out_specs=(PartitionSpec("pop"), PartitionSpec("pop")),
                                   check_vma=False))
         th = jax.device_put(th, NamedSharding(mesh, PartitionSpec("pop")))
     t0 = time.perf_counter()

@@ -77,6 +77,17 @@ class RolloutResult(NamedTuple):
     qpos: jax.Array            # (T, nq) generalised positions at record rate (for rendering)
 
 
+class _Carry(NamedTuple):
+    d: mjx.Data                # physics state (frozen once the candidate is dead)
+    s: Any                     # Sensors of d
+    cs: Any                    # controller state
+    alive: jax.Array           # upright and finite so far
+    ok: jax.Array              # no non-finite state so far
+    t_fall: jax.Array          # time of the fall (duration if none)
+    work: jax.Array            # positive muscle work [J]
+    k: jax.Array               # control ticks done
+
+
 def _finite(tree) -> jax.Array:
     leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)
               if jnp.issubdtype(x.dtype, jnp.floating)]
@@ -115,49 +126,42 @@ def rollout(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array,
         d = mdl.apply_harness(gm, hcfg, d)
         return mjx.step(m, d)
 
-    def tick(carry, _):
-        d, cs, alive, ok, t_fall, work, k = carry
-        t = (k + 1) * cfg.control_dt
-        s = mdl.sensors(gm, d)
-        cs_new, u, aux = ctrl.step(p, cs, s, k * cfg.control_dt)
+    def tick(c: _Carry, _):
+        t = (c.k + 1) * cfg.control_dt
+        cs_new, u, aux = ctrl.step(p, c.cs, c.s, c.k * cfg.control_dt)
         u_ok = jnp.all(jnp.isfinite(u))
         u = jnp.clip(jnp.where(u_ok, u, 0.0), 0.0, 1.0)
-        d_new = d.replace(ctrl=d.ctrl.at[ctrl_idx].set(u))
+        d_new = c.d.replace(ctrl=c.d.ctrl.at[ctrl_idx].set(u))
         d_new = jax.lax.fori_loop(0, n_sub, physics, d_new)
         finite = _finite((d_new.qpos, d_new.qvel, d_new.act)) & _finite(cs_new) & u_ok
         s_new = mdl.sensors(gm, d_new)
         upright = (s_new.pelvis_pos[1] > cfg.fall_height) & (jnp.abs(s_new.trunk_angle) < cfg.max_trunk_lean)
-        step_ok = alive & finite
-        d = _select(step_ok, d_new, d)
-        cs = _select(step_ok, cs_new, cs)
+        step_ok = c.alive & finite                 # frozen from the fall / blow-up on
+        d, s, cs = _select(step_ok, (d_new, s_new, cs_new), (c.d, c.s, c.cs))
         power = jnp.where(step_ok, mdl.muscle_power(gm, d_new), 0.0)
-        work = work + jnp.sum(jnp.maximum(power, 0.0)) * cfg.control_dt
-        ok = ok & (finite | ~alive)
-        now_dead = alive & ~(finite & upright)
-        t_fall = jnp.where(now_dead, t, t_fall)
-        alive = alive & finite & upright
-        return (d, cs, alive, ok, t_fall, work, k + 1), (u, aux)
+        work = c.work + jnp.sum(jnp.maximum(power, 0.0)) * cfg.control_dt
+        now_dead = c.alive & ~(finite & upright)
+        return _Carry(d, s, cs, c.alive & finite & upright, c.ok & (finite | ~c.alive),
+                      jnp.where(now_dead, t, c.t_fall), work, c.k + 1), (u, aux)
 
-    def record(carry, _):
-        carry, (u, aux) = jax.lax.scan(tick, carry, None, length=n_ticks)
-        d, alive = carry[0], carry[2]
-        s = mdl.sensors(gm, d)
+    def record(c: _Carry, _):
+        c, (u, aux) = jax.lax.scan(tick, c, None, length=n_ticks)
+        s = c.s
         row = Trajectory(
-            t=carry[6] * cfg.control_dt, joint_angle=s.joint_angle, excitation=u[-1],
-            activation=d.act[act_idx], grf_heel=s.grf_heel, grf_toe=s.grf_toe,
+            t=c.k * cfg.control_dt, joint_angle=s.joint_angle, excitation=u[-1],
+            activation=c.d.act[act_idx], grf_heel=s.grf_heel, grf_toe=s.grf_toe,
             pelvis_pos=s.pelvis_pos, pelvis_vel=s.pelvis_vel, trunk_angle=s.trunk_angle,
-            muscle_force=s.muscle_force, muscle_power=mdl.muscle_power(gm, d), alive=alive)
+            muscle_force=s.muscle_force, muscle_power=mdl.muscle_power(gm, c.d), alive=c.alive)
         aux_row = jax.tree_util.tree_map(lambda a: a[-1], aux)
-        return carry, (row, aux_row, d.qpos)
+        return c, (row, aux_row, c.d.qpos)
 
-    f0 = jnp.float32(0.0)
     p_ok = jnp.all(jnp.isfinite(p))            # a non-finite parameter fails the candidate
-    carry0 = (d0, cs0, p_ok, p_ok, jnp.float32(cfg.duration_s), f0, jnp.int32(0))
-    carry, (traj, aux, qpos) = jax.lax.scan(record, carry0, None, length=n_rec)
-    d, _, alive, ok, t_fall, work, _ = carry
+    c0 = _Carry(d0, mdl.sensors(gm, d0), cs0, p_ok, p_ok, jnp.float32(cfg.duration_s),
+                jnp.float32(0.0), jnp.int32(0))
+    c, (traj, aux, qpos) = jax.lax.scan(record, c0, None, length=n_rec)
     metrics = Metrics(
-        distance_m=d.qpos[gm.pelvis_qpos[0]] - x0, fell=~alive & ok, fall_time_s=t_fall,
-        failed=~ok, work_pos_j=work, duration_s=jnp.float32(cfg.duration_s))
+        distance_m=c.d.qpos[gm.pelvis_qpos[0]] - x0, fell=~c.alive & c.ok, fall_time_s=c.t_fall,
+        failed=~c.ok, work_pos_j=c.work, duration_s=jnp.float32(cfg.duration_s))
     return RolloutResult(traj, aux, metrics, qpos)
 
 

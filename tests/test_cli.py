@@ -62,3 +62,16 @@ def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path):
     assert pa == pb
     # the folder of a run refuses a fresh start over it
     assert sweep.main(["--quiet", "--out", str(full)]) == 2
+
+
+@pytest.mark.slow
+def test_bench_reports_mjx_and_c_baseline(tmp_path):
+    from mjxgait import bench
+    out = tmp_path / "bench.json"
+    assert bench.main(["--batch", "2", "--steps", "20", "--reps", "1", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["info"]["arch"] == "muscle8" and r["info"]["physics_steps"] == 20
+    row = r["mjx"][0]
+    assert row["batch"] == 2 and row["env_steps_s"] > 0 and row["compile_s"] >= 0
+    assert r["mujoco_c"]["finite"] and r["mujoco_c"]["env_steps_s"] > 0
+    assert r["ratio_best_mjx_over_c"] == pytest.approx(row["sim_s_per_s"] / r["mujoco_c"]["sim_s_per_s"])
