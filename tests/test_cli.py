@@ -43,13 +43,24 @@ def test_resume_requires_checkpoint(tmp_path, capsys):
 @pytest.mark.slow
 def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path):
     full, part = tmp_path / "full", tmp_path / "part"
-    assert sweep.main(["--quiet", "--out", str(full), *sum([["--set", s] for s in TINY + ["optimizer.generations=3"]], [])]) == 0
+    assert sweep.main(["--quiet", "--out", str(full), *sum([["--set", s] for s in TINY + ["optimizer.generations=3", "output.figures=true"]], [])]) == 0
     s = json.loads((full / "summary.json").read_text())
     for k in ("best_score", "generations", "population", "wall_s", "sim_seconds", "best_params"):
         assert k in s
     assert s["generations"] == 3 and s["population"] == 4
     assert json.loads(open(s["best_params"]).read())["params"]
     assert (full / "history.csv").is_file() and (full / "best" / "trajectory.npz").is_file()
+    for fig in ("score_history.png", "best/joint_angles.png", "best/ground_forces.png", "best/pelvis.png",
+                "best/muscles.png"):
+        assert (full / fig).stat().st_size > 1000, fig
+    best = json.loads((full / "best" / "summary.json").read_text())
+    for k in ("distance_m", "speed_m_s", "fell", "fall_time_s", "duration_s", "period_s", "cpg_frequency_hz",
+              "xcorr", "xcorr_signals"):
+        assert k in best, k
+    npz = np.load(full / "best" / "trajectory.npz")
+    for k in ("t", "pelvis_x", "pelvis_z", "pelvis_vx", "trunk_angle", "joint_names", "joint_angles",
+              "muscle_names", "excitation", "activation", "grf_heel", "grf_toe"):
+        assert k in npz.files, k
     # a run "killed" after 2 generations, then resumed to 3
     assert sweep.main(["--quiet", "--out", str(part), *sum([["--set", s] for s in TINY + ["optimizer.generations=2"]], [])]) == 0
     assert sweep.main(["--quiet", "--resume", str(part), "--set", "optimizer.generations=3"]) == 0
