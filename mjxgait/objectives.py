@@ -17,6 +17,9 @@ optimval       100 D - W  (= -thesis optimval)
 alive          fraction of samples alive [0, 1]
 speed_target   -|speed - target_speed| [m/s] (0 = on target)
 period_target  -|xcorr period - target_period| [s]
+joint_rmse     -RMS error [rad] of the joint angles against the reference cycle laid at the
+               xcorr's best period and phase (alive samples after skip_s): the amplitude
+               and offset that the normalised §4.4 criterion ignores (our addition)
 ============== ====================================================================
 
 Weights are a dict ``{term: weight}``, e.g. ``{"xcorr": 1.0, "distance": 0.1,
@@ -25,13 +28,15 @@ Weights are a dict ``{term: weight}``, e.g. ``{"xcorr": 1.0, "distance": 0.1,
 """
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from mjxgait import gait, score
 from mjxgait.types import JOINT_NAMES, MUSCLE_NAMES
 
-TERMS = ("xcorr", "distance", "speed", "work", "optimval", "alive", "speed_target", "period_target")
+TERMS = ("xcorr", "distance", "speed", "work", "optimval", "alive", "speed_target", "period_target",
+         "joint_rmse")
 DEFAULT_XCORR_SIGNALS: tuple[str, ...] = (*JOINT_NAMES, *(f"emg.{m}" for m in MUSCLE_NAMES))
 DEFAULT_PERIODS = tuple(np.linspace(0.8, 2.0, 25).round(4))  # Pachi & Li: 0.8..2 s (§4.3.2.2)
 
@@ -110,6 +115,23 @@ def xcorr_terms(traj, reference=None, *, signals=DEFAULT_XCORR_SIGNALS, periods=
     return score.xcorr_full(sig, reference, dt, jnp.asarray(periods), n_shifts, **kw)
 
 
+def pattern_rmse(traj, reference, names, period, phase, *, dt: float, skip_s: float = 0.0):
+    """(B,) RMS difference [signal units] between the named signals and the reference cycle
+    placed at each candidate's ``period`` (B,) [s] and ``phase`` (B,) [s] (the xcorr
+    convention: reference phase 0 at t = phase), over alive samples with t >= skip_s."""
+    from mjxgait.reference import Reference
+    ref = reference.select(list(names)).mean if isinstance(reference, Reference) else reference
+    ref = jnp.asarray(ref, jnp.float32)
+    sig = trajectory_signals(traj, names)                                   # (B, S, T)
+    t = dt * (1 + jnp.arange(sig.shape[-1], dtype=jnp.float32))
+    period = jnp.maximum(jnp.asarray(period, jnp.float32), 1e-3)
+    ph = (t[None, :] - jnp.asarray(phase, jnp.float32)[:, None]) / period[:, None]     # (B, T)
+    pat = jax.vmap(lambda p: score.periodic_lookup(ref, p))(ph)             # (B, S, T)
+    m = (traj.alive & (t >= skip_s)[None, :]).astype(jnp.float32)          # (B, T)
+    err2 = jnp.mean((sig - pat) ** 2, axis=1)
+    return jnp.sqrt(jnp.sum(err2 * m, -1) / jnp.maximum(jnp.sum(m, -1), 1.0))
+
+
 def evaluate(traj, weights: dict, *, reference=None, target_speed: float = 1.3175,
              target_period: float = 1.0464, fail_fitness: float = -1e6, dt: float | None = None,
              xcorr_kw: dict | None = None):
@@ -131,9 +153,20 @@ def evaluate(traj, weights: dict, *, reference=None, target_speed: float = 1.317
              "alive": jnp.mean(traj.alive.astype(jnp.float32), -1),
              "fell": (~jnp.all(traj.alive, -1)).astype(jnp.float32),
              "speed_target": -jnp.abs(sp - target_speed)}
-    if weights.get("xcorr", 0) or weights.get("period_target", 0) or reference is not None:
-        xr = xcorr_terms(traj, reference, dt=dt, **(xcorr_kw or {}))
+    xw = ("xcorr", "period_target", "joint_rmse")
+    if any(weights.get(k, 0) for k in xw) or reference is not None:
+        xkw = dict(xcorr_kw or {})
+        xr = xcorr_terms(traj, reference, dt=dt, **xkw)
         terms["xcorr"], terms["period_target"] = xr[0], -jnp.abs(xr[1] - target_period)
+        joints = [n for n in xkw.get("signals", DEFAULT_XCORR_SIGNALS) if n in JOINT_NAMES]
+        if joints:
+            from mjxgait.reference import load_default_reference
+            ref = reference if reference is not None else load_default_reference(joints)
+            terms["joint_rmse"] = -pattern_rmse(traj, ref, joints, xr[1], xr[2], dt=dt,
+                                                skip_s=xkw.get("skip_s", 2.0))
+    missing = [k for k, v in weights.items() if float(v) != 0.0 and k not in terms]
+    if missing:
+        raise ValueError(f"objective terms {missing} need joint signals in the cross-correlation")
     fit = sum(float(v) * terms[k] for k, v in weights.items() if float(v) != 0.0)
     fit = jnp.zeros_like(d) + fit
     return jnp.where(jnp.isfinite(fit), fit, fail_fitness), terms

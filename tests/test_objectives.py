@@ -73,3 +73,17 @@ def test_bad_inputs(batch):
         O.evaluate(batch, {"beauty": 1.0})
     with pytest.raises(ValueError, match="unknown signal"):
         O.trajectory_signals(batch, ["elbow_r"])
+
+
+def test_joint_rmse_sees_amplitude_that_xcorr_ignores():
+    """A 3x-amplitude copy of the reference scores ~1 in the normalised §4.4 criterion but
+    has a large joint_rmse; the exact copy has ~0."""
+    exact = traj()
+    big = exact._replace(joint_angle=3.0 * exact.joint_angle)
+    b = stack([exact, big])
+    kw = dict(signals=tuple(JOINT_NAMES), skip_s=1.0)
+    _, terms = O.evaluate(b, {"xcorr": 1.0, "joint_rmse": 1.0}, dt=DT, xcorr_kw=kw)
+    x, r = np.asarray(terms["xcorr"]), -np.asarray(terms["joint_rmse"])
+    assert x[0] > 0.97 and x[1] > 0.97                  # shape only: both look human
+    assert r[0] < 0.03                                    # [rad], grid error of period/phase only
+    assert r[1] > 0.2 and r[1] > 10 * r[0]
