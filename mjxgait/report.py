@@ -63,8 +63,9 @@ def evaluate_one(ex: Experiment, theta) -> dict:
 
 
 def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
-                  video: bool = True) -> dict:
-    """Write summary.json, trajectory.npz, figures and video for an :func:`evaluate_one` result."""
+                  video: bool = True, extra: dict | None = None) -> dict:
+    """Write summary.json, trajectory.npz, figures and video for an :func:`evaluate_one`
+    result; ``extra`` entries are added to the summary."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     res, m, xr, gp = ev["res"], ev["res"].metrics, ev["xcorr"], ev["gait"]
@@ -121,7 +122,7 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
         summary["video"] = None if err else "video.mp4"
         if err:
             summary["video_error"] = err
-    summary = clean_json(summary)
+    summary = clean_json({**summary, **(extra or {})})
     (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
     return summary
 

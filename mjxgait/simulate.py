@@ -7,7 +7,6 @@ Evaluates one parameter set (default: the config's shipped parameters
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -38,12 +37,11 @@ def _main(argv=None) -> int:
     t0 = time.perf_counter()
     ev = evaluate_one(ex, theta)
     summary = write_outputs(ex, ev, out, figures=cfg["output"]["figures"] and not args.no_figures,
-                            video=cfg["output"]["video"] and not args.no_video)
-    summary["params_source"] = source
-    summary["wall_s"] = time.perf_counter() - t0
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    print(f"{cfg['name']}: distance {summary['distance_m']:.2f} m, speed {summary['speed_m_s']:.2f} m/s, "
-          f"fell={summary['fell']}, xcorr {summary['xcorr']:.3f} -> {out}/summary.json")
+                            video=cfg["output"]["video"] and not args.no_video,
+                            extra={"params_source": source, "wall_s": time.perf_counter() - t0})
+    state = "FAILED (non-finite state)" if summary["failed"] else f"fell={summary['fell']}"
+    print(f"{cfg['name']}: distance {summary['distance_m']} m, speed {summary['speed_m_s']} m/s, "
+          f"{state}, xcorr {summary['xcorr']} -> {out}/summary.json")
     return 0
 
 

@@ -86,3 +86,13 @@ def test_bench_reports_mjx_and_c_baseline(tmp_path):
     assert row["batch"] == 2 and row["env_steps_s"] > 0 and row["compile_s"] >= 0
     assert r["mujoco_c"]["finite"] and r["mujoco_c"]["env_steps_s"] > 0
     assert r["ratio_best_mjx_over_c"] == pytest.approx(row["sim_s_per_s"] / r["mujoco_c"]["sim_s_per_s"])
+
+
+@pytest.mark.slow
+def test_simulate_writes_strict_summary(tmp_path, capsys):
+    out = tmp_path / "sim"
+    assert simulate.main(["default", "--no-video", "--no-figures", "--out", str(out),
+                          "--set", "duration_s=0.3", "--set", "objective.skip_s=0.1"]) == 0
+    s = json.loads((out / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
+    assert s["params_source"].endswith("default.json") and s["wall_s"] > 0 and s["duration_s"] == pytest.approx(0.3)
+    assert "xcorr" in capsys.readouterr().out
