@@ -102,6 +102,61 @@ def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
             "peak_bytes": _peak_bytes()}
 
 
+def bench_parts(ex, batch: int, reps: int = 2) -> list[dict]:
+    """Where the time goes: the same number of physics steps for ``batch`` candidates with
+    (a) ``mjx.step`` alone at constant excitation, (b) + the harness force, (c) + sensors
+    and the controller at each control tick (no recording, no fall detection), against the
+    full rollout of :func:`bench_mjx`. Each row: env-steps/s and share of the full step time."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    from . import model as mdl
+    from .sim import initial_data
+    gm, cfg, ctrl = ex.gm, ex.sim_cfg, ex.ctrl
+    n_rec, n_ticks, n_sub = cfg.counts(gm.timestep)
+    n_steps = n_rec * n_ticks * n_sub
+    m = gm.mjx_model
+    d0 = initial_data(gm, cfg)
+    ctrl_idx = jnp.asarray(gm.muscle_actuator_ids)
+    P = ex.expand(jnp.asarray(_thetas(ex, batch)))
+
+    def physics_only(p, harness):
+        d = d0.replace(ctrl=d0.ctrl.at[ctrl_idx].set(0.1 + 0.0 * p[0]))
+        def body(_, d):
+            d = mdl.apply_harness(gm, cfg.harness, d) if harness else d
+            return mjx.step(m, d)
+        d = jax.lax.fori_loop(0, n_steps, body, d)
+        return jnp.sum(d.qpos)
+
+    def with_controller(p):
+        cs = ctrl.init(p)
+        def tick(c, k):
+            d, s, cs = c
+            cs, u, _ = ctrl.step(p, cs, s, k * cfg.control_dt)
+            d = d.replace(ctrl=d.ctrl.at[ctrl_idx].set(jnp.clip(u, 0.0, 1.0)))
+            d = jax.lax.fori_loop(0, n_sub, lambda _, d: mjx.step(m, mdl.apply_harness(gm, cfg.harness, d)), d)
+            return (d, mdl.sensors(gm, d), cs), None
+        (d, _, _), _ = jax.lax.scan(tick, (d0, mdl.sensors(gm, d0), cs), jnp.arange(n_rec * n_ticks))
+        return jnp.sum(d.qpos)
+
+    rows = []
+    for name, fn in (("mjx.step only", lambda p: physics_only(p, False)),
+                     ("+ harness", lambda p: physics_only(p, True)),
+                     ("+ sensors + controller", with_controller)):
+        f = jax.jit(jax.vmap(fn))
+        jax.block_until_ready(f(P))
+        ts = []
+        for r in range(reps):
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(P + 1e-6 * (r + 1)))
+            ts.append(time.perf_counter() - t0)
+        t = float(np.median(ts))
+        rows.append({"part": name, "batch": batch, "wall_s": t, "env_steps_s": batch * n_steps / t,
+                     "sim_s_per_s": batch * cfg.duration_s / t})
+    return rows
+
+
 def bench_c(ex, batch: int, nthread: int) -> dict:
     """MuJoCo C, ``mujoco.rollout`` on ``nthread`` threads, open-loop excitation (default
     open-loop parameters) on the same model and solver settings."""
@@ -141,13 +196,32 @@ def bench_c(ex, batch: int, nthread: int) -> dict:
             "finite": bool(np.all(np.isfinite(state)))}
 
 
-def accuracy_guard(config, overrides, duration, n: int) -> dict:
-    """Fast (configured) vs fine (timestep / 2, 50 iterations) settings on n vectors."""
+def _rank_corr(a, b) -> float:
+    """Spearman rank correlation (ties broken by order; nan if a side is constant)."""
+    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
+    if np.std(a) == 0 or np.std(b) == 0:
+        return float("nan")
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+GUARD_TOL = {"distance_m": 0.10, "xcorr": 0.05}
+GUARD_PASS = {"fell_agreement": 0.9, "distance_rank_corr": 0.9, "xcorr_rank_corr": 0.9,
+              "distance_abs_diff_median": 0.10}
+
+
+def accuracy_guard(config, overrides, duration, n: int, fine_timestep: float = 0.0005) -> dict:
+    """Fast (configured) vs fine (``fine_timestep``, 50 solver and line-search iterations)
+    settings on n parameter vectors around the config's initial parameters.
+
+    Per vector: |distance difference| and |xcorr difference| against ``GUARD_TOL``. For the
+    search what matters is that the fast setting ranks candidates like the fine one, so the
+    pass criterion (``GUARD_PASS``) is on the population: fall-flag agreement, Spearman rank
+    correlation of distance and of xcorr, and the median distance difference."""
     import jax
     fast = _experiment(config, overrides, duration)
-    ts = fast.gm.timestep / 2
+    ts = min(float(fine_timestep), fast.gm.timestep)
     fine = _experiment(config, list(overrides) + [f"sim.timestep={ts}", "sim.iterations=50",
-                                                  "sim.ls_iterations=50"], duration)
+                                                  "sim.ls_iterations=50", "sim.unroll=1"], duration)
     th = _thetas(fast, n, seed=1, scale=0.1)
     out = {}
     for name, ex in (("fast", fast), ("fine", fine)):
@@ -156,13 +230,22 @@ def accuracy_guard(config, overrides, duration, n: int) -> dict:
                      "xcorr": np.asarray(terms["xcorr"])}
     dd = np.abs(out["fast"]["distance"] - out["fine"]["distance"])
     dx = np.abs(out["fast"]["xcorr"] - out["fine"]["xcorr"])
-    tol_d, tol_x = 0.10, 0.05
-    return {"n": n, "fine_timestep": ts, "fine_iterations": 50,
-            "distance_abs_diff_median": float(np.median(dd)), "distance_abs_diff_max": float(np.max(dd)),
-            "xcorr_abs_diff_median": float(np.median(dx)), "xcorr_abs_diff_max": float(np.max(dx)),
-            "fell_agreement": float(np.mean(out["fast"]["fell"] == out["fine"]["fell"])),
-            "within_tol_fraction": float(np.mean((dd <= tol_d) & (dx <= tol_x))),
-            "tolerances": {"distance_m": tol_d, "xcorr": tol_x}}
+    tol_d, tol_x = GUARD_TOL["distance_m"], GUARD_TOL["xcorr"]
+    g = {"n": n, "duration_s": duration, "fast_timestep": fast.gm.timestep, "fine_timestep": ts,
+         "fine_iterations": 50,
+         "distance_abs_diff_median": float(np.median(dd)), "distance_abs_diff_max": float(np.max(dd)),
+         "xcorr_abs_diff_median": float(np.median(dx)), "xcorr_abs_diff_max": float(np.max(dx)),
+         "fell_agreement": float(np.mean(out["fast"]["fell"] == out["fine"]["fell"])),
+         "fell_fraction_fine": float(np.mean(out["fine"]["fell"])),
+         "distance_rank_corr": _rank_corr(out["fast"]["distance"], out["fine"]["distance"]),
+         "xcorr_rank_corr": _rank_corr(out["fast"]["xcorr"], out["fine"]["xcorr"]),
+         "within_tol_fraction": float(np.mean((dd <= tol_d) & (dx <= tol_x))),
+         "tolerances": dict(GUARD_TOL), "pass_criteria": dict(GUARD_PASS)}
+    g["pass"] = bool(g["fell_agreement"] >= GUARD_PASS["fell_agreement"]
+                     and g["distance_rank_corr"] >= GUARD_PASS["distance_rank_corr"]
+                     and g["xcorr_rank_corr"] >= GUARD_PASS["xcorr_rank_corr"]
+                     and g["distance_abs_diff_median"] <= GUARD_PASS["distance_abs_diff_median"])
+    return g
 
 
 def _main(argv=None) -> int:
@@ -177,7 +260,11 @@ def _main(argv=None) -> int:
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--guard", type=int, default=0, help="accuracy guard on N parameter vectors")
     ap.add_argument("--guard-duration", type=float, default=2.0)
+    ap.add_argument("--guard-fine-timestep", type=float, default=0.0005,
+                    help="physics step of the guard's fine reference [s] (default 0.5 ms)")
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--profile", action="store_true",
+                    help="also time physics alone, + harness, + sensors/controller at the largest batch")
     ap.add_argument("--devices", type=int, default=1, metavar="N",
                     help="also run each batch sharded over N local devices and report the scaling "
                          "efficiency (on CPU, N virtual devices are created)")
@@ -210,7 +297,9 @@ def _main(argv=None) -> int:
             "timestep": m.opt.timestep, "iterations": int(m.opt.iterations),
             "ls_iterations": int(m.opt.ls_iterations), "integrator": int(m.opt.integrator),
             "control_dt": ex.sim_cfg.control_dt, "record_dt": rec, "duration_s": duration,
-            "physics_steps": int(round(duration / m.opt.timestep)), "harness": ex.sim_cfg.harness.enabled}
+            "physics_steps": int(round(duration / m.opt.timestep)), "harness": ex.sim_cfg.harness.enabled,
+            "unroll": ex.sim_cfg.unroll, "chunk": ex.cfg["sim"]["chunk"],
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}
     print(json.dumps(info), flush=True)
     rows = []
     print(f"{'batch':>7} {'compile_s':>9} {'wall_s':>8} {'env-steps/s':>12} {'sim-s/s':>9} {'peak MB':>8}")
@@ -221,6 +310,16 @@ def _main(argv=None) -> int:
         print(f"{b:>7} {r['compile_s']:>9.1f} {r['wall_s']:>8.3f} {r['env_steps_s']:>12.0f} "
               f"{r['sim_s_per_s']:>9.1f} {pk:>8}", flush=True)
     result = {"info": info, "mjx": rows}
+    if args.profile:
+        full = max(rows, key=lambda r: r["batch"])
+        parts = bench_parts(ex, full["batch"], max(1, min(args.reps, 2)))
+        parts.append({"part": "full rollout (+ recording, fall detection)", **{k: full[k] for k in
+                      ("batch", "wall_s", "env_steps_s", "sim_s_per_s")}})
+        for r in parts:
+            r["share_of_full"] = r["wall_s"] / full["wall_s"]
+            print(f"  {r['part']:<45} {r['env_steps_s']:>12.0f} env-steps/s  {100 * r['share_of_full']:5.1f} % of full",
+                  flush=True)
+        result["profile"] = parts
     if args.devices > 1:
         n = args.devices
         print(f"sharded over {n} devices ({[str(d) for d in jax.local_devices()[:n]]}):")
@@ -243,7 +342,8 @@ def _main(argv=None) -> int:
         print(f"MuJoCo C ({c['threads']} threads, batch {cb}, open-loop): {c['env_steps_s']:.0f} env-steps/s, "
               f"{c['sim_s_per_s']:.1f} sim-s/s; best MJX / C = {result['ratio_best_mjx_over_c']:.2f}", flush=True)
     if args.guard:
-        g = accuracy_guard(args.config, overrides, args.guard_duration, args.guard)
+        g = accuracy_guard(args.config, overrides, args.guard_duration, args.guard,
+                           args.guard_fine_timestep)
         result["accuracy_guard"] = g
         print("accuracy guard:", json.dumps(g), flush=True)
     if args.json:

@@ -40,6 +40,7 @@ DEFAULTS: dict[str, Any] = {
         "max_trunk_lean": 1.0,
         "init_speed": 0.0,
         "chunk": 0,                 # candidates per device chunk, 0 = whole population
+        "unroll": 1,                # unroll factor of the physics sub-step loop (speed only)
     },
     "harness": {
         "enabled": True,
@@ -98,7 +99,7 @@ CHOICES = {
     "optimizer.bounds": ("reflect", "sigmoid"),
     "optimizer.init": ("defaults", "shipped"),
 }
-POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "optimizer.population",
+POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "sim.unroll", "optimizer.population",
             "optimizer.sigma_init", "objective.n_periods", "objective.n_shifts"}
 
 

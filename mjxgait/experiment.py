@@ -88,9 +88,14 @@ class Experiment:
 
     # -- rollout and scoring ----------------------------------------------------------------
     def rollout(self, theta):
-        """Batched rollout (jit + vmap; pure). theta: (B, n_free)."""
+        """Batched rollout (vmap; pure; jit it). theta: (B, n_free). With ``sim.chunk`` > 0 a
+        larger batch runs ``chunk`` candidates at a time (``lax.map``), bounding memory."""
         P = self.expand(jnp.asarray(theta, jnp.float32))
-        return jax.vmap(functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg))(P)
+        one = functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg)
+        c = int(self.cfg["sim"]["chunk"])
+        if c and P.shape[0] > c:
+            return jax.lax.map(one, P, batch_size=c)
+        return jax.vmap(one)(P)
 
     def score(self, res: sim.RolloutResult, smooth_temperature: float | None = None):
         """(fitness (B,), terms dict of (B,)). Failed candidates get NaN fitness (the
@@ -134,7 +139,7 @@ def build_experiment(cfg: dict) -> Experiment:
     sim_cfg = sim.SimConfig(duration_s=cfg["duration_s"], control_dt=s["control_dt"],
                             record_dt=s["record_dt"], fall_height=s["fall_height"],
                             max_trunk_lean=s["max_trunk_lean"], init_speed=s["init_speed"],
-                            harness=harness)
+                            harness=harness, unroll=s["unroll"])
     try:
         sim_cfg.counts(gm.timestep)
     except ValueError as e:

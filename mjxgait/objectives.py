@@ -20,6 +20,13 @@ period_target  -|xcorr period - target_period| [s]
 joint_rmse     -RMS error [rad] of the joint angles against the reference cycle laid at the
                xcorr's best period and phase (alive samples after skip_s): the amplitude
                and offset that the normalised §4.4 criterion ignores (our addition)
+grf_rmse       -RMS error [BW] of the vertical GRF (heel + toe, both feet) against the
+               reference cycle at the same period and phase: penalises a body carried by
+               the harness (unloaded feet) and impact spikes (our addition; needs GRF in
+               the cross-correlation signals, ``objective.signals = "joints+grf"``)
+foot_load      -|mean total vertical GRF [BW] over alive samples after skip_s - 0.8|:
+               the harness carries ~20 % of body weight at the standing pose, so a
+               walking body loads its feet with ~0.8 BW on average (our addition)
 ============== ====================================================================
 
 Weights are a dict ``{term: weight}``, e.g. ``{"xcorr": 1.0, "distance": 0.1,
@@ -36,7 +43,9 @@ from mjxgait import gait, score
 from mjxgait.types import JOINT_NAMES, MUSCLE_NAMES
 
 TERMS = ("xcorr", "distance", "speed", "work", "optimval", "alive", "speed_target", "period_target",
-         "joint_rmse")
+         "joint_rmse", "grf_rmse", "foot_load")
+GRF_NAMES = ("grf.vertical_r", "grf.vertical_l")
+TARGET_FOOT_LOAD = 0.8   # [BW] mean over a gait cycle with the default harness pre-stretch
 DEFAULT_XCORR_SIGNALS: tuple[str, ...] = (*JOINT_NAMES, *(f"emg.{m}" for m in MUSCLE_NAMES))
 DEFAULT_PERIODS = tuple(np.linspace(0.8, 2.0, 25).round(4))  # Pachi & Li: 0.8..2 s (§4.3.2.2)
 
@@ -132,6 +141,17 @@ def pattern_rmse(traj, reference, names, period, phase, *, dt: float, skip_s: fl
     return jnp.sqrt(jnp.sum(err2 * m, -1) / jnp.maximum(jnp.sum(m, -1), 1.0))
 
 
+def foot_load(traj, skip_s: float = 0.0, dt: float | None = None) -> jnp.ndarray:
+    """(B,) mean total vertical GRF (heel + toe, both feet) [BW] over alive samples with
+    t >= skip_s (0 when no such sample)."""
+    dt = _dt(traj, dt)
+    g = jnp.sum(traj.grf_heel + traj.grf_toe, -1)                           # (B, T)
+    g = jnp.where(jnp.isfinite(g), g, 0.0)
+    t = dt * (1 + jnp.arange(g.shape[-1], dtype=jnp.float32))
+    m = (traj.alive & (t >= skip_s)[None, :]).astype(jnp.float32)
+    return jnp.sum(g * m, -1) / jnp.maximum(jnp.sum(m, -1), 1.0)
+
+
 def evaluate(traj, weights: dict, *, reference=None, target_speed: float = 1.3175,
              target_period: float = 1.0464, fail_fitness: float = -1e6, dt: float | None = None,
              xcorr_kw: dict | None = None):
@@ -153,20 +173,25 @@ def evaluate(traj, weights: dict, *, reference=None, target_speed: float = 1.317
              "alive": jnp.mean(traj.alive.astype(jnp.float32), -1),
              "fell": (~jnp.all(traj.alive, -1)).astype(jnp.float32),
              "speed_target": -jnp.abs(sp - target_speed)}
-    xw = ("xcorr", "period_target", "joint_rmse")
+    skip = float((xcorr_kw or {}).get("skip_s", 2.0))
+    terms["foot_load"] = -jnp.abs(foot_load(traj, skip, dt) - TARGET_FOOT_LOAD)
+    xw = ("xcorr", "period_target", "joint_rmse", "grf_rmse")
     if any(weights.get(k, 0) for k in xw) or reference is not None:
         xkw = dict(xcorr_kw or {})
         xr = xcorr_terms(traj, reference, dt=dt, **xkw)
         terms["xcorr"], terms["period_target"] = xr[0], -jnp.abs(xr[1] - target_period)
-        joints = [n for n in xkw.get("signals", DEFAULT_XCORR_SIGNALS) if n in JOINT_NAMES]
-        if joints:
-            from mjxgait.reference import load_default_reference
-            ref = reference if reference is not None else load_default_reference(joints)
-            terms["joint_rmse"] = -pattern_rmse(traj, ref, joints, xr[1], xr[2], dt=dt,
-                                                skip_s=xkw.get("skip_s", 2.0))
+        sig_names = xkw.get("signals", DEFAULT_XCORR_SIGNALS)
+        from mjxgait.reference import load_default_reference
+        for term, group in (("joint_rmse", JOINT_NAMES), ("grf_rmse", GRF_NAMES)):
+            names = [n for n in sig_names if n in group]
+            if names:
+                ref = reference if reference is not None else load_default_reference(names)
+                terms[term] = -pattern_rmse(traj, ref, names, xr[1], xr[2], dt=dt,
+                                            skip_s=xkw.get("skip_s", 2.0))
     missing = [k for k, v in weights.items() if float(v) != 0.0 and k not in terms]
     if missing:
-        raise ValueError(f"objective terms {missing} need joint signals in the cross-correlation")
+        raise ValueError(f"objective terms {missing} need their signals in the cross-correlation "
+                         f"(joint_rmse: joints; grf_rmse: objective.signals with 'grf')")
     fit = sum(float(v) * terms[k] for k, v in weights.items() if float(v) != 0.0)
     fit = jnp.zeros_like(d) + fit
     return jnp.where(jnp.isfinite(fit), fit, fail_fitness), terms

@@ -44,6 +44,7 @@ class SimConfig:
     max_trunk_lean: float = 1.0
     init_speed: float = 0.0
     harness: mdl.HarnessConfig = field(default_factory=mdl.HarnessConfig)
+    unroll: int = 1
 
     def counts(self, timestep: float) -> tuple[int, int, int]:
         """(n_records, ticks per record, physics steps per tick), checked to be integers."""
@@ -132,7 +133,7 @@ def rollout(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array,
         u_ok = jnp.all(jnp.isfinite(u))
         u = jnp.clip(jnp.where(u_ok, u, 0.0), 0.0, 1.0)
         d_new = c.d.replace(ctrl=c.d.ctrl.at[ctrl_idx].set(u))
-        d_new = jax.lax.fori_loop(0, n_sub, physics, d_new)
+        d_new = jax.lax.fori_loop(0, n_sub, physics, d_new, unroll=max(1, min(cfg.unroll, n_sub)))
         finite = _finite((d_new.qpos, d_new.qvel, d_new.act)) & _finite(cs_new) & u_ok
         s_new = mdl.sensors(gm, d_new)
         upright = (s_new.pelvis_pos[1] > cfg.fall_height) & (jnp.abs(s_new.trunk_angle) < cfg.max_trunk_lean)

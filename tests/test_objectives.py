@@ -87,3 +87,28 @@ def test_joint_rmse_sees_amplitude_that_xcorr_ignores():
     assert x[0] > 0.97 and x[1] > 0.97                  # shape only: both look human
     assert r[0] < 0.03                                    # [rad], grid error of period/phase only
     assert r[1] > 0.2 and r[1] > 10 * r[0]
+
+
+def test_grf_rmse_and_foot_load_see_unloaded_feet():
+    """Feet carrying the reference vertical GRF: grf_rmse ~0 and foot_load near target;
+    feet unloaded (body hanging in the harness) or loaded only by 5x spikes: both worse,
+    while the shape-only xcorr of the spiky GRF stays high."""
+    ref = load_default_reference()
+    g = ref.select(list(O.GRF_NAMES)).mean                               # (2, n) [BW]
+    exact = traj()
+    t = exact.t
+    grf = periodic_interp(g, (t - 0.2) / 1.05).T                          # (T, 2)
+    half = np.zeros_like(grf)
+    loaded = exact._replace(grf_heel=0.5 * grf, grf_toe=0.5 * grf)
+    unloaded = exact._replace(grf_heel=half, grf_toe=half)
+    spiky = exact._replace(grf_heel=5.0 * grf ** 4 / np.max(grf) ** 3, grf_toe=half)
+    b = stack([loaded, unloaded, spiky])
+    kw = dict(signals=(*JOINT_NAMES, *O.GRF_NAMES), skip_s=1.0)
+    _, terms = O.evaluate(b, {"xcorr": 1.0, "grf_rmse": 1.0, "foot_load": 1.0}, dt=DT, xcorr_kw=kw)
+    r, fl = -np.asarray(terms["grf_rmse"]), np.asarray(O.foot_load(b, 1.0, DT))
+    np.testing.assert_allclose(fl[0], np.mean(np.sum(grf[t >= 1.0], -1)), rtol=1e-4)
+    assert r[0] < 0.05 and r[1] > 0.3 and r[2] > 0.3                     # [BW]
+    assert fl[1] == 0.0 and abs(float(terms["foot_load"][1]) + O.TARGET_FOOT_LOAD) < 1e-6
+    assert float(terms["foot_load"][0]) > float(terms["foot_load"][1])
+    with pytest.raises(ValueError, match="grf_rmse"):
+        O.evaluate(b, {"grf_rmse": 1.0}, dt=DT, xcorr_kw=dict(signals=tuple(JOINT_NAMES), skip_s=1.0))
