@@ -86,8 +86,11 @@ def ground_forces(t, grf_heel, grf_toe, path) -> Path:
     return _save(fig, path)
 
 
-def pelvis(t, pelvis_pos, pelvis_vel, path, window_s: float = 1.0) -> Path:
-    """Pelvis height and forward speed with its moving average (Fig. 5.9, 5.20)."""
+def pelvis(t, pelvis_pos, pelvis_vel, path, window_s: float = 1.0, segments=None) -> Path:
+    """Pelvis height and forward speed with its trailing ``window_s`` moving average
+    (Fig. 5.9, 5.20). ``segments`` (list of dicts with t0, t1, sigma_s,
+    mean_speed_settled_m_s, settle_s, as in :func:`mjxgait.report.segment_summary`): the
+    sigma_s changes are marked and each segment's settled mean speed is drawn."""
     fig, axes = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
     axes[0].plot(t, pelvis_pos[:, 1])
     axes[0].set_ylabel("pelvis height [m]")
@@ -98,9 +101,118 @@ def pelvis(t, pelvis_pos, pelvis_vel, path, window_s: float = 1.0) -> Path:
     if len(v) >= w:
         ma = np.convolve(v, np.ones(w) / w, mode="valid")
         axes[1].plot(t[w - 1:], ma, "k", label=f"{window_s:g}-s moving average")
+    for k, s in enumerate(segments or ()):
+        if k:
+            for ax in axes:
+                ax.axvline(s["t0"], color="0.4", ls=":", lw=1)
+        m = s.get("mean_speed_settled_m_s")
+        if m is not None and np.isfinite(m):
+            a = s["t0"] + s.get("settle_s", 0.0)
+            axes[1].plot([a, s["t1"]], [m, m], "C3-", lw=2,
+                         label="segment mean after settling" if k == 0 else None)
+            axes[1].annotate(f"σs {s['sigma_s']:g}: {m:.2f} m/s", (0.5 * (a + s["t1"]), m),
+                             xytext=(0, 14), textcoords="offset points", color="C3", fontsize=8,
+                             ha="center", bbox=dict(fc="w", ec="none", alpha=0.8, pad=1))
     axes[1].set_ylabel("forward speed [m/s]")
     axes[1].set_xlabel("time [s]")
     axes[1].legend(fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def _time_line(ax, x, y, t, norm, cmap="viridis"):
+    """x vs y as one line coloured by time t; returns the LineCollection."""
+    from matplotlib.collections import LineCollection
+    pts = np.stack([x, y], -1)[:, None, :]
+    lc = LineCollection(np.concatenate([pts[:-1], pts[1:]], 1), cmap=cmap, norm=norm, lw=0.9)
+    lc.set_array(0.5 * (t[:-1] + t[1:]))
+    ax.add_collection(lc)
+    ax.plot(x[:1], y[:1], "ko", ms=4)
+    ax.autoscale()
+    return lc
+
+
+def phase_diagrams(t, hip_angle, hip_vel, rg_f, rg_e, alive, path, marks=(), cpg_name="hip") -> Path:
+    """Phase diagrams coloured by time (Fig. 5.3b, 5.5), one row per stretch between the
+    ``marks`` (times of sigma_s changes; one row without): right hip angle vs its angular
+    velocity, the right ``cpg_name`` RG flexor half-centre output vs its time derivative, and
+    RG flexor vs extensor output. Black dot: start of the row. Derivatives are central
+    differences of the recorded (100 Hz) signals."""
+    t = np.asarray(t, np.float64)
+    ok = np.asarray(alive, bool)
+    dt = t[1] - t[0]
+    edges = [-np.inf, *marks, np.inf]
+    rows = len(edges) - 1
+    norm = matplotlib.colors.Normalize(t[0], t[-1])
+    d_rg = np.gradient(rg_f, dt)
+    # antisymmetric half-centres (single_joint, Eq. 2.7): E = -F, the F-E diagram is a line
+    anti = np.max(np.abs(rg_f + rg_e)) < 1e-4 * max(np.ptp(rg_f), 1e-9)
+    cols = 2 if anti else 3
+    fig, axes = plt.subplots(rows, cols, figsize=(4.3 * cols + 0.8, 3.4 * rows), squeeze=False,
+                             layout="constrained")
+    for r in range(rows):
+        sel = (t > edges[r]) & (t <= edges[r + 1])
+        so = sel & ok
+        if sel.sum() < 2:
+            continue
+        when = "" if rows == 1 else f"{max(t[sel][0] - dt, 0):.0f}–{t[sel][-1]:.0f} s: "
+        _time_line(axes[r, 0], np.degrees(hip_angle[so]), np.degrees(hip_vel[so]), t[so], norm)
+        axes[r, 0].set(xlabel="right hip angle [deg]", ylabel="hip angular velocity [deg/s]",
+                       title=f"{when}right hip joint")
+        _time_line(axes[r, 1], rg_f[sel], d_rg[sel], t[sel], norm)
+        axes[r, 1].set(xlabel=f"RG flexor output ({cpg_name}, right)", ylabel="d/dt [1/s]",
+                       title=f"{when}RG flexor" + (" (extensor = −flexor exactly)" if anti else ""))
+        if not anti:
+            _time_line(axes[r, 2], rg_f[sel], rg_e[sel], t[sel], norm)
+            axes[r, 2].set(xlabel="RG flexor output", ylabel="RG extensor output",
+                           title=f"{when}RG flexor vs extensor")
+        for ax in axes[r]:
+            ax.grid(alpha=0.3)
+            ax.title.set_fontsize(9)
+    cb = fig.colorbar(matplotlib.cm.ScalarMappable(norm, "viridis"), ax=axes, fraction=0.03, pad=0.01)
+    cb.set_label("time [s]")
+    for m in marks:
+        cb.ax.axhline(m, color="r", lw=2)
+    path = Path(path)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def segment_frequencies(t, sigma_s, crossings, segments, path) -> Path:
+    """sigma_s schedule (top) and the RG rhythm (bottom): cycle-by-cycle frequency from
+    successive upward crossings, each segment's settled RG (crossings) and hip-angle (FFT)
+    frequency, and Eq. 5.1 where it applies (``f_eq51_hz`` not None)."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True, gridspec_kw={"height_ratios": [1, 2.5]})
+    axes[0].step(t, sigma_s, where="post", color="k")
+    axes[0].set_ylabel("σs")
+    tc = np.asarray(crossings)
+    if len(tc) >= 2:
+        axes[1].plot(0.5 * (tc[1:] + tc[:-1]), 1.0 / np.diff(tc), "C0o", ms=3,
+                     label="RG, cycle by cycle (upward crossings)")
+    for k, s in enumerate(segments):
+        a, b = s["t0"] + s.get("settle_s", 0.0), s["t1"]
+        lab = (lambda x: x) if k == 0 else (lambda x: None)
+        if s.get("f_eq51_hz") is not None:
+            axes[1].plot([s["t0"], b], [s["f_eq51_hz"]] * 2, "k--", lw=1.5, label=lab("Eq. 5.1"))
+        for key, style, name in (("f_rg_hz", "C0-", "RG, segment mean after settling"),
+                                 ("f_hip_hz", "C3-", "hip angle, FFT after settling")):
+            f = s.get(key)
+            if f is not None and np.isfinite(f):
+                axes[1].plot([a, b], [f, f], style, lw=2.5, alpha=0.7, label=lab(name))
+        f = s.get("f_rg_hz")
+        if f is not None and np.isfinite(f):
+            txt = f"{f:.3f} Hz"
+            if s.get("f_eq51_hz"):
+                txt += f" ({100 * (f / s['f_eq51_hz'] - 1):+.1f} % vs Eq. 5.1)"
+            axes[1].annotate(txt, (0.5 * (a + b), f), xytext=(0, 6), textcoords="offset points",
+                             fontsize=8, ha="center", color="C0")
+    for s in segments[1:]:
+        for ax in axes:
+            ax.axvline(s["t0"], color="0.4", ls=":", lw=1)
+    axes[1].set(xlabel="time [s]", ylabel="frequency [Hz]")
+    axes[1].legend(fontsize=7)
     for ax in axes:
         ax.grid(alpha=0.3)
     return _save(fig, path)
@@ -142,4 +254,4 @@ def controller_signals(t, aux: dict, path, cpg_names=None) -> Path | None:
 
 
 __all__ = ["score_history", "joint_angles", "ground_forces", "pelvis", "muscles",
-           "controller_signals", "MUSCLE_NAMES"]
+           "controller_signals", "phase_diagrams", "segment_frequencies", "MUSCLE_NAMES"]

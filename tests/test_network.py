@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import mlr
+from mjxgait import mlr, report
 from mjxgait.network import ARCHS, b2_weight, make_controller
 from mjxgait.params import ParamError
 from mjxgait.types import MUSCLE_NAMES, Sensors
@@ -135,10 +135,20 @@ def test_single_joint_sigma_override_sets_frequency():
         z = np.where((V[:-1] < 0) & (V[1:] >= 0))[0]
         fs[sig] = (len(z) - 1) / ((z[-1] - z[0]) * DT)
     assert abs(fs[75.0] - 0.600) < 0.03 and abs(fs[21.0] - 0.297) < 0.025, fs
-    sched = make_controller("single_joint", dt=DT, mlr=mlr.sigma_step_single_joint(t_change=1.0))
-    _, aux = rollout(sched, sched.spec.defaults(), 400, still_sensors)
+    # §5.1.2 schedule (75 -> 21, here at 20 s of 40 s): the per-segment frequency that
+    # simulate reports (report.segment_frequencies on the F - E output) follows Eq. 5.1 to 3 %
+    sched = make_controller("single_joint", dt=DT, mlr=mlr.sigma_step_single_joint(t_change=20.0))
+    _, aux = rollout(sched, sched.spec.defaults(), 8000, still_sensors)
     s = np.asarray(aux["sigma_s"])
     assert s[0] == 75.0 and s[-1] == 21.0
+    t = DT * np.arange(1, 8001)
+    segs = report.constant_segments(t, s)
+    assert [(a, b, v) for a, b, v in segs] == [(0.0, 20.0, 75.0), (20.0, 40.0, 21.0)]
+    rg = np.asarray(aux["rg"])[:, 0, 0]
+    for method in ("crossings", "fft"):
+        f = report.segment_frequencies(t, rg[:, 0] - rg[:, 1], segs, settle_s=3.0, method=method)
+        for fk, (_, _, sig) in zip(f, segs):
+            assert abs(fk / report.eq51_frequency(sig) - 1) < 0.03, (method, sig, fk)
 
 
 def test_spec_round_trip_and_rejects_bad_files(ctrls, tmp_path):
