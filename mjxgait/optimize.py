@@ -13,7 +13,9 @@ Conventions
   refinement (:func:`refine`) keeps the smooth sigmoid map.
 - Fitness: **higher is better** (thesis objectives are converted by the caller).
   evosax minimises, so it is told ``-fitness``. ``fitness_fn(theta (pop, n_free)) -> (pop,)``
-  or ``-> (fitness (pop,), failed (pop,) bool)``. NaN/inf or ``failed`` marks a failed
+  or ``-> (fitness (pop,), failed (pop,) bool)`` or ``-> (fitness, failed, terms)`` with
+  ``terms`` a dict of per-candidate ``(pop,)`` arrays (objective terms, recorded in
+  :attr:`GenStats.terms` and the last generation's population). NaN/inf or ``failed`` marks a failed
   candidate: it gets the worst *finite* fitness of its generation (ranked last by CMA-ES) and
   can never become the best. A generation in which every candidate fails leaves the CMA
   state untouched (only the PRNG key advances).
@@ -216,7 +218,10 @@ class GenStats(NamedTuple):
     """Per-generation summary. ``best``: max finite fitness this generation (-inf if all
     failed); ``mean``: mean of the finite fitnesses (NaN if none); ``n_failed``; ``best_theta``
     ``(n_free,)`` / ``best_fitness``: best so far (bounded); ``sigma``: CMA step size (z units);
-    ``center (n_free,)``: distribution mean mapped into the box."""
+    ``center (n_free,)``: distribution mean mapped into the box. The generation's population:
+    ``theta (pop, n_free)`` (bounded candidates), ``fitness (pop,)`` as the fitness function
+    returned it (NaN/inf where it failed), ``failed (pop,)`` bool and ``terms`` (dict of
+    ``(pop,)``, empty unless the fitness function returns terms)."""
 
     best: jax.Array
     mean: jax.Array
@@ -225,6 +230,10 @@ class GenStats(NamedTuple):
     best_fitness: jax.Array
     sigma: jax.Array
     center: jax.Array
+    theta: jax.Array
+    fitness: jax.Array
+    failed: jax.Array
+    terms: dict
 
 
 def _strategy(cfg: CMAConfig, n: int, population: int):
@@ -255,7 +264,8 @@ def init_state(spec: ParamSpec, cfg: CMAConfig, *, theta0=None, population: int 
 
 
 def _evaluate(fitness_fn, theta, chunk, per_candidate):
-    """fitness (pop,) float32 and failed (pop,) bool, optionally chunked with lax.map."""
+    """fitness (pop,) float32, failed (pop,) bool and terms (dict of (pop,) float32, maybe
+    empty), optionally chunked with lax.map."""
     pop = theta.shape[0]
     if per_candidate:
         out = jax.lax.map(fitness_fn, theta, batch_size=chunk) if chunk else jax.vmap(fitness_fn)(theta)
@@ -267,23 +277,26 @@ def _evaluate(fitness_fn, theta, chunk, per_candidate):
         out = jax.tree.map(lambda a: a.reshape((n_blocks * chunk,) + a.shape[2:])[:pop], out)
     else:
         out = fitness_fn(theta)
-    fit, failed = out if isinstance(out, tuple) else (out, jnp.zeros((pop,), bool))
-    fit = jnp.asarray(fit, jnp.float32).reshape(pop)
-    failed = jnp.asarray(failed, bool).reshape(pop) | ~jnp.isfinite(fit)
-    return fit, failed
+    out = tuple(out) if isinstance(out, (tuple, list)) else (out,)
+    if not 1 <= len(out) <= 3:
+        raise ValueError(f"fitness_fn must return fitness, (fitness, failed) or (fitness, failed, terms); "
+                         f"got a tuple of {len(out)}")
+    fit = jnp.asarray(out[0], jnp.float32).reshape(pop)
+    failed = jnp.zeros((pop,), bool) if len(out) < 2 or out[1] is None else jnp.asarray(out[1], bool).reshape(pop)
+    terms = {str(k): jnp.asarray(v, jnp.float32).reshape(pop) for k, v in (out[2] if len(out) == 3 else {}).items()}
+    return fit, failed | ~jnp.isfinite(fit), terms
 
 
 def _local_block_evaluate(fitness_fn, chunk, per_candidate, n_devices: int):
     """Inside ``shard_map``: ``theta (pop, n)`` (replicated) -> this device's block of
     ``pop / n_devices`` candidates evaluated, then all-gathered, so every device holds the
-    whole ``(fit, failed)`` in population order."""
+    whole ``(fit, failed, terms)`` in population order."""
     def evaluate(theta):
         block = theta.shape[0] // n_devices
         start = jax.lax.axis_index(POP_AXIS) * block
         local = jax.lax.dynamic_slice_in_dim(theta, start, block, axis=0)
-        fit, failed = _evaluate(fitness_fn, local, chunk, per_candidate)
-        return (jax.lax.all_gather(fit, POP_AXIS, tiled=True),
-                jax.lax.all_gather(failed, POP_AXIS, tiled=True))
+        return jax.tree.map(lambda a: jax.lax.all_gather(a, POP_AXIS, tiled=True),
+                            _evaluate(fitness_fn, local, chunk, per_candidate))
     return evaluate
 
 
@@ -318,7 +331,7 @@ def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
         k_ask, k_tell = jax.random.split(key)
         z, es_asked = es.ask(k_ask, state.es, params)
         theta = box(z)
-        fit, failed = evaluate(theta)
+        fit, failed, terms = evaluate(theta)
         ok = ~failed
         any_ok = jnp.any(ok)
         worst = jnp.min(jnp.where(ok, fit, jnp.inf))
@@ -333,7 +346,7 @@ def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
         n_ok = jnp.sum(ok)
         mean = jnp.where(any_ok, jnp.sum(jnp.where(ok, fit, 0.0)) / jnp.maximum(n_ok, 1), jnp.nan)
         stats = GenStats(masked[i], mean, jnp.sum(failed).astype(jnp.int32), best_theta, best_fit,
-                         es_new.std, box(es_new.mean))
+                         es_new.std, box(es_new.mean), theta, fit, failed, terms)
         return OptState(es_new, best_theta, best_fit), stats
 
     if mesh is None:
@@ -352,13 +365,51 @@ def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
 
 
 # -- checkpoints ------------------------------------------------------------------------------
-def save_checkpoint(path, state: OptState, key, meta: dict, history: np.ndarray) -> Path:
-    """Write state leaves, PRNG key, driver counters (``meta``) and history atomically (npz)."""
+def population_arrays(last: dict, names=None) -> dict[str, np.ndarray]:
+    """The last evaluated generation (``CMAResult.last_population``) as flat arrays, the
+    layout of ``population.npz``: ``theta (pop, n_free)`` float32, ``fitness (pop,)`` float32
+    (NaN/inf where failed), ``failed (pop,)`` bool, ``generation`` and ``restart`` (ints: the
+    generation number, 1-based, and the restart it belongs to), ``term.<name> (pop,)`` per
+    objective term, and ``names (n_free,)`` (the free parameter names) if given."""
+    a = {"theta": np.asarray(last["theta"], np.float32), "fitness": np.asarray(last["fitness"], np.float32),
+         "failed": np.asarray(last["failed"], bool), "generation": np.asarray(int(last["generation"])),
+         "restart": np.asarray(int(last["restart"]))}
+    a.update({f"term.{k}": np.asarray(v, np.float32) for k, v in last["terms"].items()})
+    if names is not None:
+        a["names"] = np.array([str(n) for n in names])
+    return a
+
+
+def save_population(path, last: dict, names) -> Path:
+    """Write :func:`population_arrays` to ``path`` (npz) atomically."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **population_arrays(last, names))
+    os.replace(tmp, path)
+    return path
+
+
+def _population_from_arrays(f, prefix: str = "") -> dict | None:
+    if prefix + "theta" not in f:
+        return None
+    g = lambda k: np.asarray(f[prefix + k])  # noqa: E731
+    terms = {k[len(prefix) + 5:]: g(k[len(prefix):]) for k in f if k.startswith(prefix + "term.")}
+    return dict(generation=int(g("generation")), restart=int(g("restart")), theta=g("theta"),
+                fitness=g("fitness"), failed=g("failed"), terms=terms)
+
+
+def save_checkpoint(path, state: OptState, key, meta: dict, history: np.ndarray,
+                    population: dict | None = None) -> Path:
+    """Write state leaves, PRNG key, driver counters (``meta``), history and the last
+    evaluated generation (``population``, see :func:`population_arrays`; stored as
+    ``last.*``) atomically (npz)."""
     path = Path(path)
     leaves = jax.tree.leaves(state)
     arrays = {f"leaf_{i}": np.asarray(x) for i, x in enumerate(leaves)}
     arrays.update(key=np.asarray(key), history=np.asarray(history, np.float64).reshape(-1, len(HISTORY_COLUMNS)),
                   meta=np.array(json.dumps(meta)))
+    if population is not None:
+        arrays.update({f"last.{k}": v for k, v in population_arrays(population).items()})
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, **arrays)
     os.replace(tmp, path)
@@ -382,7 +433,10 @@ def load_checkpoint(path, template: OptState):
 # -- driver -------------------------------------------------------------------------------------
 class CMAResult(NamedTuple):
     """``best_theta (n_free,)`` bounded; ``best_params`` named (all params); ``history``
-    ``(generations, len(HISTORY_COLUMNS))`` rows as in history.csv; ``state`` final OptState."""
+    ``(generations, len(HISTORY_COLUMNS))`` rows as in history.csv; ``state`` final OptState;
+    ``last_population``: the last evaluated generation, dict with ``generation``, ``restart``,
+    ``theta (pop, n_free)``, ``fitness (pop,)``, ``failed (pop,)``, ``terms`` (dict of
+    ``(pop,)``), None if no generation was ever evaluated (see :func:`population_arrays`)."""
 
     best_theta: np.ndarray
     best_fitness: float
@@ -395,6 +449,7 @@ class CMAResult(NamedTuple):
     wall_s: float
     stop_reason: str
     state: OptState
+    last_population: dict | None = None
 
 
 def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=None,
@@ -405,7 +460,8 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
 
     With ``out_dir``: ``history.csv`` (HISTORY_COLUMNS; ``wall_s`` cumulative, including time
     before a resume), ``checkpoint.npz`` every ``checkpoint_every`` generations and at the end,
-    ``best_params.json``. ``resume=True`` continues from ``out_dir/checkpoint.npz``
+    ``best_params.json`` and ``population.npz`` (the last evaluated generation,
+    :func:`population_arrays`). ``resume=True`` continues from ``out_dir/checkpoint.npz``
     bit-identically to an uninterrupted run (``"auto"``: only if it exists). ``callback(gen,
     stats, state)`` after each generation (``gen`` = generations done); returning True stops.
     ``mesh``: see :func:`make_generation` (default ``cfg.mesh()`` from ``cfg.devices``); the
@@ -436,9 +492,12 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
         if saved["config"] != cfg.fingerprint() or saved["free_names"] != list(spec.free_names):
             raise ValueError(f"checkpoint {ckpt} was written with another config/spec: {saved['config']}")
         state, key, meta, history = load_checkpoint(ckpt, init_state(spec, cfg, population=saved["population"]))
+        with np.load(ckpt) as f:
+            last = _population_from_arrays(f, "last.")
         base_mean = np.asarray(meta["base_mean"], np.float32)      # restarts "from init" use the original mean
     else:
         state, key = init_state(spec, cfg, theta0=base_mean), jax.random.PRNGKey(cfg.seed)
+        last = None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         with open(out / "history.csv", "w", newline="") as fh:
@@ -463,6 +522,8 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
             meta["wall_s"] = wall0 + time.perf_counter() - t_start
             row = [meta["generation"], float(s.best), float(s.mean), int(s.n_failed), float(s.sigma),
                    meta["wall_s"], float(s.best_fitness), meta["restart"], pop]
+            last = dict(generation=meta["generation"], restart=meta["restart"], theta=s.theta,
+                        fitness=s.fitness, failed=s.failed, terms=dict(s.terms))
             rows.append(row)
             if out is not None:
                 with open(out / "history.csv", "a", newline="") as fh:
@@ -474,7 +535,7 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
             state = _maybe_restart(state, s, meta, spec, cfg, base_mean)
             done = meta["generation"] >= cfg.generations
             if ckpt is not None and checkpoint_every and (meta["generation"] % checkpoint_every == 0 or done):
-                save_checkpoint(ckpt, state, key, meta, np.array(rows))
+                save_checkpoint(ckpt, state, key, meta, np.array(rows), last)
             if cfg.target is not None and float(s.best_fitness) >= cfg.target:
                 stop_reason = "target"
             if callback is not None and callback(meta["generation"], s, state):
@@ -484,15 +545,17 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
     finally:
         bar.close()
     if ckpt is not None and checkpoint_every:
-        save_checkpoint(ckpt, state, key, meta, np.array(rows))
+        save_checkpoint(ckpt, state, key, meta, np.array(rows), last)
     best_theta = np.asarray(state.best_theta)
     best_fit = float(state.best_fitness)
     best_params = spec.to_dict(best_theta) if np.all(np.isfinite(best_theta)) else {}
     if out is not None and best_params:
         spec.save(out / "best_params.json", best_theta, fitness=best_fit, generations=meta["generation"])
+    if out is not None and last is not None:
+        save_population(out / "population.npz", last, spec.free_names)
     return CMAResult(best_theta, best_fit, best_params, np.array(rows).reshape(-1, len(HISTORY_COLUMNS)),
                      meta["generation"], meta["restart"], meta["population"], meta["evaluations"],
-                     meta["wall_s"], stop_reason, state)
+                     meta["wall_s"], stop_reason, state, last)
 
 
 def _fmt_row(r):

@@ -3,9 +3,12 @@
 Searches controller parameters with CMA-ES (evosax) on the batched MJX rollout, optionally
 refines the best by gradient ascent (optax), and writes to its run folder: the resolved
 ``config.toml``, ``history.csv``, ``checkpoint.npz``, ``best_params.json``,
-``summary.json`` (SPEC contract), ``score_history.png`` and the best gait's
-``best/`` folder (summary, trajectory, figures, video). With no CONFIG it runs the
-embedded default (a small sweep that finishes in minutes on a laptop CPU).
+``summary.json`` (SPEC contract), ``score_history.png``, the best gait's ``best/`` folder
+(summary, trajectory, figures, video) and ``population.npz``: the last evaluated
+generation's candidates ``theta (pop, n_free)``, their search-time ``fitness (pop,)`` (NaN
+where ``failed (pop,)``), every objective term ``term.<name> (pop,)``, ``names (n_free,)``
+(free parameter names), ``generation`` and ``restart``. With no CONFIG it runs the embedded
+default (a small sweep that finishes in minutes on a laptop CPU).
 """
 from __future__ import annotations
 
@@ -111,7 +114,11 @@ def _main(argv=None) -> int:
         if not ex.shipped_params_path().is_file():
             raise ConfigError(f"optimizer.init = 'shipped' but {ex.shipped_params_path()} does not exist")
         theta0 = ex.initial_theta()
-    res = run_cmaes(ex.fitness, ex.spec, cma, out_dir=out, checkpoint_every=o["checkpoint_every"],
+    def fitness_terms(theta):       # + failed mask and per-candidate terms (population.npz)
+        fit, terms = ex.score(ex.rollout(theta))
+        return fit, terms.pop("failed") > 0, terms
+
+    res = run_cmaes(fitness_terms, ex.spec, cma, out_dir=out, checkpoint_every=o["checkpoint_every"],
                     resume=args.resume is not None, progress=not args.quiet, theta0=theta0)
     theta = np.asarray(res.best_theta)
     refine_info = None

@@ -10,10 +10,10 @@ from mjxgait import build_experiment, load_config
 @pytest.mark.slow
 @pytest.mark.parametrize("config", ["single_joint", "joint6_walk", "muscle8_walk", "phase4_init", "balance"])
 def test_architecture_runs_in_batched_rollout(config):
+    # The config's own parameter set, one candidate, 0.3 s: what `simulate` runs, so the
+    # scenario notebooks (tests/test_notebooks.py) find this program in the compilation cache.
     ex = build_experiment(load_config(config, ["duration_s=0.3", "objective.skip_s=0.1"]))
-    rng = np.random.default_rng(0)
-    lo, hi = ex.spec.lower(), ex.spec.upper()
-    th = np.clip(ex.spec.defaults(free_only=True) + 0.05 * (hi - lo) * rng.standard_normal((2, ex.spec.n_free)), lo, hi)
+    th = ex.initial_theta()[None]
     res, fit, terms = jax.device_get(ex.evaluate_jit(th.astype(np.float32)))
     assert not np.any(res.metrics.failed)
     u = res.traj.excitation
@@ -21,5 +21,5 @@ def test_architecture_runs_in_batched_rollout(config):
     assert res.traj.activation.max() > 0.01                     # the network drives muscles
     assert np.all(np.isfinite(fit))
     if "rg" in res.aux:                                           # CPG architectures
-        rg = res.aux["rg"].reshape(2, res.traj.t.shape[1], -1)
+        rg = res.aux["rg"].reshape(len(th), res.traj.t.shape[1], -1)
         assert np.all(np.isfinite(rg)) and np.ptp(rg[0], axis=0).max() > 1e-3

@@ -61,6 +61,14 @@ def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path):
     for k in ("t", "pelvis_x", "pelvis_z", "pelvis_vx", "trunk_angle", "joint_names", "joint_angles",
               "muscle_names", "excitation", "activation", "grf_heel", "grf_toe"):
         assert k in npz.files, k
+    # the last generation's population: candidates, fitness, objective terms, parameter names
+    pop = np.load(full / "population.npz")
+    assert pop["theta"].shape == (4, s["n_free"]) and pop["theta"].dtype == np.float32
+    assert pop["fitness"].shape == pop["failed"].shape == (4,) and int(pop["generation"]) == 3
+    assert len(set(pop["names"])) == s["n_free"] and set(pop["names"]) <= set(json.loads(open(s["best_params"]).read())["params"])
+    assert np.all(np.isfinite(pop["fitness"][~pop["failed"]]))
+    terms = [k for k in pop.files if k.startswith("term.")]
+    assert {"term.xcorr", "term.distance"} <= set(terms) and all(pop[k].shape == (4,) for k in terms)
     # a run "killed" after 2 generations, then resumed to 3
     assert sweep.main(["--quiet", "--out", str(part), *sum([["--set", s] for s in TINY + ["optimizer.generations=2"]], [])]) == 0
     assert sweep.main(["--quiet", "--resume", str(part), "--set", "optimizer.generations=3"]) == 0
@@ -68,6 +76,8 @@ def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path):
     b = np.loadtxt(part / "history.csv", delimiter=",", skiprows=1)
     cols = [0, 1, 2, 3, 4, 6]                 # all but wall time
     np.testing.assert_array_equal(a[:, cols], b[:, cols])
+    pp = np.load(part / "population.npz")
+    assert np.array_equal(pp["theta"], pop["theta"]) and np.array_equal(pp["fitness"], pop["fitness"], equal_nan=True)
     pa = json.loads((full / "best_params.json").read_text())["params"]
     pb = json.loads((part / "best_params.json").read_text())["params"]
     assert pa == pb

@@ -1,23 +1,40 @@
 """The notebooks run top to bottom on tiny settings (nbclient), using only the public API."""
-import os
+import re
 from pathlib import Path
 
 import pytest
 
 NB_DIR = Path(__file__).resolve().parents[1] / "notebooks"
+NOTEBOOKS = sorted(p.name for p in NB_DIR.glob("*.ipynb"))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(p.name for p in NB_DIR.glob("*.ipynb")))
+@pytest.mark.parametrize("name", NOTEBOOKS)
 def test_notebook_executes(name, monkeypatch):
     import nbformat
     from nbclient import NotebookClient
-    monkeypatch.setenv("MJXGAIT_NB_DURATION", "0.5")
+    # Tiny runs made by the notebooks themselves. 0.3 s with skip 0.1 s (sim_args in the
+    # notebooks) and population 4 are the settings that tests/test_architectures_in_rollout.py
+    # and tests/test_cli.py compile earlier in the session, so the kernels (which inherit
+    # JAX_COMPILATION_CACHE_DIR) load those programs from the cache instead of compiling.
+    monkeypatch.delenv("MJXGAIT_NB_RUN", raising=False)
+    monkeypatch.setenv("MJXGAIT_NB_DURATION", "0.3")
+    monkeypatch.setenv("MJXGAIT_NB_POPULATION", "4")
+    monkeypatch.setenv("MJXGAIT_NB_GENERATIONS", "2")
     nb = nbformat.read(NB_DIR / name, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NB_DIR)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
-    assert not errors
+    assert not errors, [f"{e['ename']}: {e['evalue']}" for e in errors]
 
 
-def test_notebooks_exist():
-    assert (NB_DIR / "quickstart.ipynb").is_file()
+def test_notebooks_exist_with_cleared_outputs():
+    import nbformat
+    assert {"quickstart.ipynb", "single_joint.ipynb", "joint6.ipynb", "muscle8.ipynb", "phase4_balance.ipynb",
+            "population.ipynb"} <= set(NOTEBOOKS)
+    for name in NOTEBOOKS:
+        nb = nbformat.read(NB_DIR / name, as_version=4)
+        nbformat.validate(nb)
+        code = [c for c in nb.cells if c.cell_type == "code"]
+        assert all(not c.outputs and c.execution_count is None for c in code), f"{name}: clear its outputs"
+        private = re.findall(r"^\s*(?:from|import)\s+mjxgait\.\w+", "\n".join(c.source for c in code), re.M)
+        assert not private, f"{name}: imports {private}; use the public API (from mjxgait import ...)"

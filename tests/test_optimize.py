@@ -163,6 +163,22 @@ def test_generation_traced_once(spec6, tmp_path):
     assert sorted(s[0] for s in traces) == [8, 16, 32]
 
 
+def test_last_population_and_terms(spec6, tmp_path):
+    def with_terms(theta):                    # (fitness, failed, terms); x0 > 2.5 fails
+        d = jnp.sum((theta - 1.0) ** 2, axis=-1)
+        return -d, theta[:, 0] > 2.5, {"dist2": d, "x0": theta[:, 0]}
+
+    r = run_cmaes(with_terms, spec6, CMAConfig(population=8, generations=3, sigma_init=0.3), out_dir=tmp_path,
+                  progress=False)
+    p = np.load(tmp_path / "population.npz")
+    assert p["theta"].shape == (8, 6) and p["theta"].dtype == np.float32 and int(p["generation"]) == 3
+    assert list(p["names"]) == list(spec6.free_names)
+    np.testing.assert_allclose(p["term.x0"], p["theta"][:, 0])
+    np.testing.assert_allclose(p["fitness"], -p["term.dist2"], rtol=1e-6)
+    np.testing.assert_array_equal(p["failed"], p["theta"][:, 0] > 2.5)
+    assert np.array_equal(r.last_population["fitness"], p["fitness"])
+
+
 def test_chunked_matches_unchunked(spec6):
     cfg = CMAConfig(population=16)
     s0, k = init_state(spec6, cfg), jax.random.PRNGKey(4)
@@ -205,6 +221,12 @@ def test_resume_is_bit_identical(spec6, tmp_path, restart):
     assert rows[0][:6] == ["generation", "best", "mean", "n_failed", "sigma", "wall_s"]
     assert [int(r[0]) for r in rows[1:]] == [1, 2, 3, 4, 5, 6]
     assert (tmp_path / "b" / "best_params.json").is_file()
+    pa, pb = np.load(tmp_path / "a" / "population.npz"), np.load(tmp_path / "b" / "population.npz")
+    assert sorted(pa.files) == sorted(pb.files) and all(np.array_equal(pa[k], pb[k]) for k in pa.files)
+    assert pa["theta"].shape == (full.population, 6) and int(pa["generation"]) == 6
+    # resuming a finished run evaluates nothing; its last generation comes from the checkpoint
+    again = run_cmaes(rosenbrock, spec6, cfg, out_dir=tmp_path / "b", resume=True, progress=False)
+    assert np.array_equal(again.last_population["theta"], pa["theta"])
     # continuing a finished run to more generations works; a different config is refused
     more = run_cmaes(rosenbrock, spec6, CMAConfig(population=8, generations=8, seed=7, **kw),
                      out_dir=tmp_path / "b", resume=True, progress=False)
