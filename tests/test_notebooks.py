@@ -10,7 +10,7 @@ NOTEBOOKS = sorted(p.name for p in NB_DIR.glob("*.ipynb"))
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", NOTEBOOKS)
-def test_notebook_executes(name, monkeypatch):
+def test_notebook_executes(name, monkeypatch, tmp_path):
     import nbformat
     from nbclient import NotebookClient
     # Tiny runs made by the notebooks themselves. 0.3 s with skip 0.1 s (sim_args in the
@@ -21,6 +21,7 @@ def test_notebook_executes(name, monkeypatch):
     monkeypatch.setenv("MJXGAIT_NB_DURATION", "0.3")
     monkeypatch.setenv("MJXGAIT_NB_POPULATION", "4")
     monkeypatch.setenv("MJXGAIT_NB_GENERATIONS", "2")
+    monkeypatch.setenv("TMPDIR", str(tmp_path))      # the notebooks' run folders (tempfile.mkdtemp)
     nb = nbformat.read(NB_DIR / name, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NB_DIR)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
