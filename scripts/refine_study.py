@@ -25,6 +25,9 @@ def main():
     ap.add_argument("--horizon", type=float, default=1.0)
     ap.add_argument("--lr", type=float, default=0.02)
     ap.add_argument("--perturb", type=int, default=0)
+    ap.add_argument("--random-baseline", action="store_true",
+                    help="also score a random-sign walk with Adam's step size (lr per coordinate in z), "
+                         "as many iterates as the refinement scored exactly: does the gradient beat chance?")
     a = ap.parse_args()
     cfg = load_config(a.run / "config.toml")
     ex = build_experiment(cfg)
@@ -47,7 +50,22 @@ def main():
                       "best_step": int(rr.best_step), "smooth_values": np.round(rr.values, 4).tolist(),
                       "grad_norms": np.round(rr.grad_norms, 4).tolist(), "skipped": int(np.sum(rr.skipped)),
                       "eval_steps": np.asarray(rr.eval_steps).tolist(),
-                      "eval_values": np.round(rr.eval_values, 4).tolist(), "wall_s": wall}, indent=1))
+                      "eval_values": np.round(rr.eval_values, 4).tolist(), "wall_s": wall,
+                      **(_random_baseline(ex, exact, theta0, rr, a.lr) if a.random_baseline else {})}, indent=1))
+
+
+def _random_baseline(ex, exact, theta0, rr, lr):
+    from mjxgait.optimize import to_bounded, to_unbounded
+    lo, hi = jnp.asarray(ex.spec.lower()), jnp.asarray(ex.spec.upper())
+    z = to_unbounded(jnp.asarray(theta0, jnp.float32), lo, hi)
+    rng = np.random.default_rng(0)
+    n = len(rr.eval_steps)
+    walk = np.cumsum(lr * rng.choice([-1.0, 1.0], size=(n, z.shape[0])), axis=0)
+    cands = np.concatenate([np.asarray(theta0)[None],
+                            np.asarray(to_bounded(z[None] + jnp.asarray(walk, jnp.float32), lo, hi))])
+    vals = np.asarray(exact(jnp.asarray(cands, jnp.float32)), np.float64)   # same batch shape: no recompile
+    return {"random_walk_values": np.round(vals[1:], 4).tolist(), "random_walk_best": float(np.nanmax(vals[1:])),
+            "random_walk_exact_before": float(vals[0])}
 
 
 if __name__ == "__main__":
