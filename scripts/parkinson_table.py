@@ -5,8 +5,10 @@
 
 The thesis (§5.3.1) says only that the parameters of each CPG "can be varied independently"
 to get "slow, narrow steps observed in parkinsonian patients"; it prints no parameters or
-numbers for that gait. Here the normal walk is ``muscle8_walk`` with its shipped parameters
-(``sweeps/params/muscle8_walk.json``), and every variant is the *same* parameter set under a
+numbers for that gait. Here the normal walk is ``muscle8_walk`` with the parameters of
+``--params`` (default the shipped ``sweeps/params/muscle8_walk.json``, the H100 gait, which
+barely responds: docs/results/parkinson_table.md; the H200 gait ``muscle8_walk_h200.json``
+does: docs/results/parkinson_table_h200.md), and every variant is the *same* parameter set under a
 weaker descending (MLR) drive, set through the config (``sweeps/muscle8_parkinson.toml``)
 and ``--set`` overrides: the PF threshold theta_MLR is raised (the thesis's start/stop
 signal, §5.3.3: 5 freezes the gait, a smaller value is a partial clamp of every CPG's
@@ -171,8 +173,12 @@ Methods (no gait events: the feet chatter, so event-based strides are meaningles
 
 
 def main(argv=None) -> int:
+    global PARAMS
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=Path, default=REPO / "runs" / "parkinson")
+    ap.add_argument("--params", default=PARAMS,
+                    help=f"parameter file of the normal walk (default {PARAMS}; the H200 gait "
+                         "sweeps/params/muscle8_walk_h200.json responds to theta_MLR, the H100 gait barely)")
     ap.add_argument("--md", type=Path, default=REPO / "docs" / "results" / "parkinson_table.md")
     ap.add_argument("--json", type=Path, default=REPO / "docs" / "results" / "parkinson_table.json")
     ap.add_argument("--dose", action="store_true",
@@ -180,6 +186,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reuse", action="store_true",
                     help="skip a variant whose run folder has the same command recorded")
     args = ap.parse_args(argv)
+    PARAMS = args.params
     rows = [run_variant(v, args.runs, args.reuse) for v in VARIANTS]
     dose = [rows[0]] + [run_variant(v, args.runs, args.reuse) for v in DOSE] if args.dose else []
     md = (f"# Parkinsonian variants of the muscle8 walk (thesis §5.3.1)\n\n"
