@@ -60,6 +60,21 @@ def _peak_bytes():
         return None
 
 
+def _time(f, x, reps: int) -> tuple[float, float]:
+    """(wall of the first call [s], incl. compile; median wall of ``reps`` more calls [s]) of
+    ``f(x)``, each later call on a slightly shifted input so no result is reused."""
+    import jax
+    t0 = time.perf_counter()
+    jax.block_until_ready(f(x))
+    first = time.perf_counter() - t0
+    times = []
+    for r in range(reps):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(x + 1e-6 * (r + 1)))
+        times.append(time.perf_counter() - t0)
+    return first, float(np.median(times))
+
+
 def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
     """One batch size; ``devices > 1``: the batch split over that many local devices."""
     import jax
@@ -87,15 +102,8 @@ def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
                                   in_specs=PartitionSpec("pop"), out_specs=(PartitionSpec("pop"), PartitionSpec("pop")),
                                   check_vma=False))
         th = jax.device_put(th, NamedSharding(mesh, PartitionSpec("pop")))
-    t0 = time.perf_counter()
-    jax.block_until_ready(f(th))
-    compile_s = time.perf_counter() - t0
-    times = []
-    for r in range(reps):
-        t0 = time.perf_counter()
-        jax.block_until_ready(f(th + 1e-6 * (r + 1)))
-        times.append(time.perf_counter() - t0)
-    t = float(np.median(times))
+    first, t = _time(f, th, reps)
+    compile_s = first
     n_steps = int(round(ex.sim_cfg.duration_s / ex.gm.timestep))
     return {"batch": batch, "devices": devices, "wall_s": t, "compile_s": compile_s - t,
             "env_steps_s": batch * n_steps / t, "sim_s_per_s": batch * ex.sim_cfg.duration_s / t,
@@ -144,14 +152,7 @@ def bench_parts(ex, batch: int, reps: int = 2) -> list[dict]:
     for name, fn in (("mjx.step only", lambda p: physics_only(p, False)),
                      ("+ harness", lambda p: physics_only(p, True)),
                      ("+ sensors + controller", with_controller)):
-        f = jax.jit(jax.vmap(fn))
-        jax.block_until_ready(f(P))
-        ts = []
-        for r in range(reps):
-            t0 = time.perf_counter()
-            jax.block_until_ready(f(P + 1e-6 * (r + 1)))
-            ts.append(time.perf_counter() - t0)
-        t = float(np.median(ts))
+        _, t = _time(jax.jit(jax.vmap(fn)), P, reps)
         rows.append({"part": name, "batch": batch, "wall_s": t, "env_steps_s": batch * n_steps / t,
                      "sim_s_per_s": batch * cfg.duration_s / t})
     return rows
@@ -241,11 +242,16 @@ def accuracy_guard(config, overrides, duration, n: int, fine_timestep: float = 0
          "xcorr_rank_corr": _rank_corr(out["fast"]["xcorr"], out["fine"]["xcorr"]),
          "within_tol_fraction": float(np.mean((dd <= tol_d) & (dx <= tol_x))),
          "tolerances": dict(GUARD_TOL), "pass_criteria": dict(GUARD_PASS)}
-    g["pass"] = bool(g["fell_agreement"] >= GUARD_PASS["fell_agreement"]
-                     and g["distance_rank_corr"] >= GUARD_PASS["distance_rank_corr"]
-                     and g["xcorr_rank_corr"] >= GUARD_PASS["xcorr_rank_corr"]
-                     and g["distance_abs_diff_median"] <= GUARD_PASS["distance_abs_diff_median"])
+    g["pass"] = guard_passes(g)
     return g
+
+
+def guard_passes(g: dict) -> bool:
+    """The population criterion of :data:`GUARD_PASS` on a guard result (nan fails)."""
+    return bool(g["fell_agreement"] >= GUARD_PASS["fell_agreement"]
+                and g["distance_rank_corr"] >= GUARD_PASS["distance_rank_corr"]
+                and g["xcorr_rank_corr"] >= GUARD_PASS["xcorr_rank_corr"]
+                and g["distance_abs_diff_median"] <= GUARD_PASS["distance_abs_diff_median"])
 
 
 def _main(argv=None) -> int:
