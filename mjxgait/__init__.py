@@ -13,6 +13,14 @@ from .cli import setup_jax_env as _setup_jax_env  # noqa: E402
 
 _setup_jax_env()   # CPU scheduler fix + persistent compilation cache, before jax is imported
 
+import contextlib as _contextlib  # noqa: E402
+import io as _io  # noqa: E402
+
+# MJX prints "Failed to import warp: ..." to stdout when warp-lang is absent; we use
+# impl="jax" only, and the CLIs' stdout must stay clean (e.g. bench prints JSON lines).
+with _contextlib.redirect_stdout(_io.StringIO()):
+    from mujoco import mjx as _mjx  # noqa: E402,F401
+
 from .types import (JOINT_NAMES, MUSCLE_NAMES, MUSCLES_PER_LEG, N_JOINTS, N_MUSCLES,  # noqa: E402
                     Sensors, Trajectory)
 from .params import Param, ParamError, ParamSpec  # noqa: E402
