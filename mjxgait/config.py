@@ -68,6 +68,9 @@ DEFAULTS: dict[str, Any] = {
         "n_shifts": 40,
         "skip_s": 0.5,
         "target_speed": 1.3,
+        "robust_starts": 1,         # > 1: score each candidate from this many perturbed starts
+        "robust_speed": 0.05,       # half-range of their initial forward-speed offsets [m/s]
+        "robust_reduce": "min",     # "min" | "mean" over the starts (optimiser fitness only)
     },
     "optimizer": {
         "strategy": "cma",          # "cma" | "sep_cma"
@@ -98,8 +101,10 @@ CHOICES = {
     "optimizer.strategy": ("cma", "sep_cma"),
     "optimizer.bounds": ("reflect", "sigmoid"),
     "optimizer.init": ("defaults", "shipped"),
+    "objective.robust_reduce": ("min", "mean"),
 }
-POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "sim.unroll", "optimizer.population",
+POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "sim.unroll", "objective.robust_starts",
+            "optimizer.population",
             "optimizer.sigma_init", "objective.n_periods", "objective.n_shifts"}
 
 

@@ -112,6 +112,42 @@ class Experiment:
         terms = dict(terms, failed=failed.astype(jnp.float32))
         return jnp.where(failed, jnp.nan, fit), terms
 
+    def start_offsets(self) -> np.ndarray:
+        """(S,) initial forward-speed offsets [m/s] of the robust starts (``objective.
+        robust_starts`` evenly over ±``robust_speed``; ``[0]`` when S = 1). Deterministic,
+        so a resumed sweep scores exactly as an uninterrupted one."""
+        o = self.cfg["objective"]
+        n = int(o["robust_starts"])
+        return np.zeros(1) if n == 1 else np.linspace(-o["robust_speed"], o["robust_speed"], n)
+
+    def start_scores(self, theta):
+        """Fitness (S, B) and terms {k: (S, B)} of each candidate from each perturbed start:
+        the config's standing start with its forward pelvis speed offset by
+        :meth:`start_offsets` (then ``mjx.forward``); ``lax.map`` over the starts of a vmap
+        over the candidates (one compiled rollout)."""
+        from mujoco import mjx
+        P = self.expand(jnp.asarray(theta, jnp.float32))
+        d0 = sim.initial_data(self.gm, self.sim_cfg)
+        iv = self.gm.pelvis_qvel[0]
+
+        def one_start(dv):
+            d = mjx.forward(self.gm.mjx_model, d0.replace(qvel=d0.qvel.at[iv].add(dv)))
+            res = jax.vmap(lambda p: sim.rollout(self.gm, self.ctrl, self.sim_cfg, p, data0=d))(P)
+            return self.score(res)
+
+        return jax.lax.map(one_start, jnp.asarray(self.start_offsets(), jnp.float32))
+
+    def robust_score(self, theta):
+        """Fitness (B,) and terms over the perturbed starts (``objective.robust_starts`` > 1):
+        the ``objective.robust_reduce`` (min or mean) of :meth:`start_scores`, NaN if any
+        start failed; terms are means over the starts (``failed``: any). With one start this
+        is :meth:`score` of :meth:`rollout`. This is what the sweep optimises; reports
+        (``simulate``, ``best/``) show the nominal start."""
+        if len(self.start_offsets()) == 1:
+            return self.score(self.rollout(theta))
+        fits, terms = self.start_scores(theta)
+        return reduce_starts(fits, terms, self.cfg["objective"]["robust_reduce"])
+
     def fitness(self, theta):
         """theta (B, n_free) -> fitness (B,), higher is better, NaN = failed."""
         return self.score(self.rollout(theta))[0]
@@ -124,6 +160,17 @@ class Experiment:
             fit, terms = self.score(res)
             return res, fit, terms
         return jax.jit(f)
+
+
+def reduce_starts(fits, terms, how: str = "min"):
+    """(S, B) fitness and {k: (S, B)} terms -> (B,) fitness (min or mean over the starts,
+    NaN where any start failed or is NaN) and {k: (B,)} (means; ``failed``: any)."""
+    failed = jnp.any(terms["failed"] > 0, axis=0) | jnp.any(jnp.isnan(fits), axis=0)
+    red = {"min": jnp.min, "mean": jnp.mean}[how]
+    fit = jnp.where(failed, jnp.nan, red(jnp.where(jnp.isnan(fits), 0.0, fits), axis=0))
+    out = {k: jnp.mean(v, axis=0) for k, v in terms.items()}
+    out["failed"] = failed.astype(jnp.float32)
+    return fit, out
 
 
 def build_experiment(cfg: dict) -> Experiment:

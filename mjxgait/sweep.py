@@ -115,7 +115,7 @@ def _main(argv=None) -> int:
             raise ConfigError(f"optimizer.init = 'shipped' but {ex.shipped_params_path()} does not exist")
         theta0 = ex.initial_theta()
     def fitness_terms(theta):       # + failed mask and per-candidate terms (population.npz)
-        fit, terms = ex.score(ex.rollout(theta))
+        fit, terms = ex.robust_score(theta)       # = score(rollout) unless objective.robust_starts > 1
         return fit, terms.pop("failed") > 0, terms
 
     res = run_cmaes(fitness_terms, ex.spec, cma, out_dir=out, checkpoint_every=o["checkpoint_every"],
