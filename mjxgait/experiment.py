@@ -87,11 +87,12 @@ class Experiment:
         return self.spec.load(p) if p.is_file() else self.spec.defaults(free_only=True)
 
     # -- rollout and scoring ----------------------------------------------------------------
-    def rollout(self, theta):
-        """Batched rollout (vmap; pure; jit it). theta: (B, n_free). With ``sim.chunk`` > 0 a
-        larger batch runs ``chunk`` candidates at a time (``lax.map``), bounding memory."""
+    def rollout(self, theta, data0=None):
+        """Batched rollout (vmap; pure; jit it). theta: (B, n_free); ``data0``: one start
+        state for every candidate (default the config's standing start). With ``sim.chunk``
+        > 0 a larger batch runs ``chunk`` candidates at a time (``lax.map``), bounding memory."""
         P = self.expand(jnp.asarray(theta, jnp.float32))
-        one = functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg)
+        one = functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg, data0=data0)
         c = int(self.cfg["sim"]["chunk"])
         if c and P.shape[0] > c:
             return jax.lax.map(one, P, batch_size=c)
@@ -126,14 +127,12 @@ class Experiment:
         :meth:`start_offsets` (then ``mjx.forward``); ``lax.map`` over the starts of a vmap
         over the candidates (one compiled rollout)."""
         from mujoco import mjx
-        P = self.expand(jnp.asarray(theta, jnp.float32))
         d0 = sim.initial_data(self.gm, self.sim_cfg)
         iv = self.gm.pelvis_qvel[0]
 
         def one_start(dv):
             d = mjx.forward(self.gm.mjx_model, d0.replace(qvel=d0.qvel.at[iv].add(dv)))
-            res = jax.vmap(lambda p: sim.rollout(self.gm, self.ctrl, self.sim_cfg, p, data0=d))(P)
-            return self.score(res)
+            return self.score(self.rollout(theta, data0=d))
 
         return jax.lax.map(one_start, jnp.asarray(self.start_offsets(), jnp.float32))
 

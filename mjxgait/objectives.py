@@ -186,8 +186,7 @@ def evaluate(traj, weights: dict, *, reference=None, target_speed: float = 1.317
             names = [n for n in sig_names if n in group]
             if names:
                 ref = reference if reference is not None else load_default_reference(names)
-                terms[term] = -pattern_rmse(traj, ref, names, xr[1], xr[2], dt=dt,
-                                            skip_s=xkw.get("skip_s", 2.0))
+                terms[term] = -pattern_rmse(traj, ref, names, xr[1], xr[2], dt=dt, skip_s=skip)
     missing = [k for k, v in weights.items() if float(v) != 0.0 and k not in terms]
     if missing:
         raise ValueError(f"objective terms {missing} need their signals in the cross-correlation "

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from mjxgait import build_experiment, load_config
+from mjxgait.report import dominant_frequency
 
 
 @pytest.mark.slow
@@ -17,10 +18,12 @@ def test_shipped_muscle8_gait_walks_10s():
     assert not m.fell[0] and not m.failed[0] and float(m.fall_time_s[0]) == pytest.approx(10.0)
     speed = float(m.distance_m[0]) / 10.0
     assert 0.8 <= speed <= 1.5, speed
-    period = 1.0464 - float(terms["period_target"][0])       # xcorr best-fit cycle [s]
-    alt = 1.0464 + float(terms["period_target"][0])
-    assert any(0.8 <= p <= 2.0 for p in (period, alt))
     t = np.asarray(res.traj.t)[0] if np.ndim(res.traj.t) > 1 else np.asarray(res.traj.t)
+    dt = float(t[1] - t[0])
+    # the body's gait cycle: dominant frequency of the right hip angle after 2 s (the contact
+    # events chatter, and the xcorr period grid is 0.8-2 s by construction)
+    f_hip = dominant_frequency(np.asarray(res.traj.joint_angle)[0, :, 0], dt, skip=int(2.0 / dt))
+    assert 0.8 <= 1.0 / f_hip <= 2.0, f_hip
     load = (res.traj.grf_heel + res.traj.grf_toe)[0].sum(-1)[t >= 2.0]
     assert load.mean() > 0.4                                  # [BW]; the harness carries the rest
     assert float(terms["xcorr"][0]) > 0.75
