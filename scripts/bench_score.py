@@ -15,7 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxgait import load_config, build_experiment, load_default_reference, score
+from mjxgait import load_config, build_experiment, load_default_reference
+from mjxgait.analysis import score
 
 
 def main():

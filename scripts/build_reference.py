@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mjxgait import reference as R
-from mjxgait.types import JOINT_NAMES, JOINTS_PER_LEG, MUSCLE_NAMES, MUSCLES_PER_LEG, SIDES
+from mjxgait.analysis import reference as R
+from mjxgait.core.types import JOINT_NAMES, JOINTS_PER_LEG, MUSCLE_NAMES, MUSCLES_PER_LEG, SIDES
 
 FALISSE = "falisse2019_subject1_walking"
 MYO = "myoassist_reflex_reference"

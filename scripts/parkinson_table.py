@@ -21,7 +21,7 @@ Methods per column (gait events are NOT used: the feet chatter, see docs/gallery
   distance   pelvis x at the end (or at a fall) minus the start (summary ``distance_m``)
   speed      pelvis x gained from ``SKIP_S`` to the end / that time (steady walking)
   f_hip      largest FFT peak of the right hip angle after ``SKIP_S`` within 0.6-1.4 x
-             the CPG frequency (Hann FFT, ``mjxgait.report.dominant_frequency``): the
+             the CPG frequency (Hann FFT, ``mjxgait.analysis.rhythm.dominant_frequency``): the
              stride (gait-cycle) frequency; f_hip_peak_hz: the same without the band
   period     1 / f_hip; cadence = 2 steps per stride x 60 x f_hip [steps/min]
   stride     speed x period; step = stride / 2 (legs in anti-phase)
@@ -45,7 +45,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from mjxgait.report import clean_json, dominant_frequency  # noqa: E402
+from mjxgait.analysis.rhythm import dominant_frequency  # noqa: E402
+from mjxgait.output.report import clean_json  # noqa: E402
 PARAMS = "sweeps/params/muscle8_walk.json"
 SKIP_S = 2.0
 STALL_M_S = 0.2       # a 1-s mean pelvis speed below this counts as stalled

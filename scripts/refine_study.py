@@ -15,7 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxgait import build_experiment, load_config, refine
+from mjxgait import build_experiment, load_config
+from mjxgait.search import refine
 
 
 def main():
@@ -55,7 +56,7 @@ def main():
 
 
 def _random_baseline(ex, exact, theta0, rr, lr):
-    from mjxgait.optimize import to_bounded, to_unbounded
+    from mjxgait.search.bounds import to_bounded, to_unbounded
     lo, hi = jnp.asarray(ex.spec.lower()), jnp.asarray(ex.spec.upper())
     z = to_unbounded(jnp.asarray(theta0, jnp.float32), lo, hi)
     rng = np.random.default_rng(0)

@@ -21,5 +21,5 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 @pytest.fixture(scope="session")
 def gait2d():
     """The planar 18-muscle model, loaded once per test session."""
-    from mjxgait.model import load_model
+    from mjxgait.body.model import load_model
     return load_model("gait2d")

@@ -1,5 +1,5 @@
 """The closed-loop MuJoCo C peer of bench (c_closed_loop): its sensors read from MuJoCo C
-results equal mjxgait.model.sensors on the same state (f64 C vs f32 MJX), and its
+results equal mjxgait.body.model.sensors on the same state (f64 C vs f32 MJX), and its
 closed-loop rollout follows the MJX rollout of the same controller for the first 50 ms."""
 import jax
 import jax.numpy as jnp
@@ -7,9 +7,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxgait import bench, bench_c, bench_common
-from mjxgait import model as mdl
-from mjxgait.sim import pose_qpos
+from mjxgait.benchmarks import kernels as bench
+from mjxgait.benchmarks import c_peer as bench_c
+from mjxgait.benchmarks import common as bench_common
+from mjxgait.body import model as mdl
+from mjxgait.body.sim import pose_qpos
 
 CFG = list(bench.DEFAULT_SET)          # the bench default: 8-CPG network + gait2d + harness
 

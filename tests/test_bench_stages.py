@@ -3,7 +3,8 @@ pipeline is timed, times are positive and finite, and the stages add up to the o
 whole step (loose: isolated stages lose the fusion of the full step). No speed asserts."""
 import pytest
 
-from mjxgait import bench_common, bench_stages
+from mjxgait.benchmarks import common as bench_common
+from mjxgait.benchmarks import stages as bench_stages
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +37,7 @@ def test_read_written_sets():
     import numpy as np
     from mujoco.mjx._src import forward, smooth
 
-    from mjxgait.model import load_model
+    from mjxgait.body.model import load_model
     gm = load_model("gait2d")
     d = gm.make_data()
     leaves, _ = jax.tree_util.tree_flatten_with_path(d)

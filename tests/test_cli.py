@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from mjxgait import simulate, sweep
+from mjxgait.cli import simulate, sweep
 
 TINY = ["duration_s=0.3", "objective.skip_s=0.1", "optimizer.population=4", "output.video=false",
         "output.figures=false"]
@@ -73,7 +73,7 @@ def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path, monkeypatch, ca
     # Ctrl-C inside generation 1 (before any generation ended): the generation-0 checkpoint
     # is there, the message names the real folder, and the resumed run (here also extended
     # from 2 to 3 generations) equals the uninterrupted one
-    from mjxgait import optimize
+    from mjxgait.search import optimize
 
     def ctrl_c(*a, **k):
         def generation(state, key):
@@ -102,7 +102,7 @@ def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path, monkeypatch, ca
 
 @pytest.mark.slow
 def test_bench_reports_mjx_and_c_baseline(tmp_path):
-    from mjxgait import bench
+    from mjxgait.cli import bench
     out = tmp_path / "bench.json"
     assert bench.main(["--batch", "2", "--steps", "20", "--reps", "1", "--json", str(out)]) == 0
     r = json.loads(out.read_text())

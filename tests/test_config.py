@@ -1,7 +1,7 @@
 """Config files, overrides and strict validation."""
 import pytest
 
-from mjxgait.config import DEFAULTS, SWEEPS_DIR, ConfigError, load_config, parse_override, to_toml
+from mjxgait.scenario.config import DEFAULTS, SWEEPS_DIR, ConfigError, load_config, parse_override, to_toml
 
 REQUIRED_CONFIGS = ("default", "single_joint", "joint6_walk", "muscle8_walk", "muscle8_fog",
                     "phase4_init", "balance")

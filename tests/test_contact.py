@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxgait.model import load_model
+from mjxgait.body.model import load_model
 
 KP, KD = 2.0e4, 200.0          # joint hold [N m/rad], [N m s/rad]
 T_SETTLE = 0.1                 # [s] the brief: settled within 0.1 s

@@ -4,10 +4,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import mlr
-from mjxgait.cpg import CPGDef, Link, cpg_layers, cpg_param_entries, cpg_sensory
-from mjxgait.params import ParamSpec
-from mjxgait.types import MUSCLES_PER_LEG, Sensors
+from mjxgait.spinal import mlr
+from mjxgait.spinal.cpg import CPGDef, Link, cpg_layers, cpg_param_entries, cpg_sensory
+from mjxgait.core.params import ParamSpec
+from mjxgait.core.types import MUSCLES_PER_LEG, Sensors
 
 MIDX = {m: i for i, m in enumerate(MUSCLES_PER_LEG)}
 CDEF = CPGDef("knee", ("gastroc", "bifemsh"), ("vasti",),

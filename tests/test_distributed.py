@@ -9,15 +9,15 @@ import textwrap
 
 import pytest
 
-from mjxgait.optimize import CMAConfig
+from mjxgait.search.optimize import CMAConfig
 
 N_DEV = 4
 
 SCRIPT = textwrap.dedent(r'''
     import json, sys
     import jax, jax.numpy as jnp, numpy as np
-    from mjxgait.optimize import CMAConfig, make_generation, init_state, run_cmaes
-    from mjxgait.params import Param, ParamSpec
+    from mjxgait.search.optimize import CMAConfig, make_generation, init_state, run_cmaes
+    from mjxgait.core.params import Param, ParamSpec
 
     assert jax.local_device_count() == %(n)d, jax.devices()
     spec = ParamSpec(tuple(Param(f"g.x{i}", 2.0, -3.0, 5.0) for i in range(6)))
@@ -106,7 +106,7 @@ def test_too_many_devices_raises():
 
 
 def test_distributed_env_parsing():
-    from mjxgait.distributed import distributed_env, init_distributed_from_env
+    from mjxgait.search.distributed import distributed_env, init_distributed_from_env
     assert distributed_env({}) is None
     assert init_distributed_from_env({}) is False                    # nothing set: jax untouched
     assert init_distributed_from_env({"JAX_COORDINATOR_ADDRESS": "h:1", "JAX_NUM_PROCESSES": "1",

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mjxgait import export
-from mjxgait.resources import models_dir
-from mjxgait.types import MUSCLE_NAMES
+from mjxgait.core.resources import models_dir
+from mjxgait.core.types import MUSCLE_NAMES
 
 osim = pytest.importorskip("opensim", reason="the opensim package is not installed (pip install '.[test]')")
 OSIM = Path(__file__).parent / "data" / "opensim" / "gait10dof18musc.osim"

@@ -1,11 +1,11 @@
-"""Multi-fidelity evaluation (mjxgait.fidelity): toy dynamics for the ranking logic, one MJX
+"""Multi-fidelity evaluation (mjxgait.search.fidelity): toy dynamics for the ranking logic, one MJX
 check that the staged rollout equals the full one."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import fidelity as F
+from mjxgait.search import fidelity as F
 
 DT = 0.1
 
@@ -82,8 +82,8 @@ def test_failed_stay_nan_and_validation():
 
 @pytest.mark.slow
 def test_staged_mjx_rollout_equals_full():
-    from mjxgait.config import load_config
-    from mjxgait.experiment import build_experiment
+    from mjxgait.scenario.config import load_config
+    from mjxgait.scenario.experiment import build_experiment
     cfg = load_config(None, ["duration_s=0.2", "objective.skip_s=0.0"])
     ex = build_experiment(cfg)
     rng = np.random.default_rng(0)

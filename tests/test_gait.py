@@ -3,8 +3,8 @@ import jax
 import numpy as np
 import pytest
 
-from mjxgait import gait
-from mjxgait.types import Trajectory
+from mjxgait.analysis import gait
+from mjxgait.core.types import Trajectory
 
 DT = 0.01
 T = 800

@@ -1,11 +1,11 @@
-"""Physiological cost terms (mjxgait.gait_costs) on synthetic trajectories with known values."""
+"""Physiological cost terms (mjxgait.analysis.gait_costs) on synthetic trajectories with known values."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxgait import gait_costs as C
-from mjxgait import objectives as O
-from mjxgait.types import JOINT_NAMES, Trajectory
+from mjxgait.analysis import gait_costs as C
+from mjxgait.analysis import objectives as O
+from mjxgait.core.types import JOINT_NAMES, Trajectory
 
 DT, T = 0.01, 400
 RANGE = np.array([[-0.698, 2.094], [-2.094, -0.0873], [-1.047, 1.047]] * 2, np.float32)

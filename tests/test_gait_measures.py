@@ -4,9 +4,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import gait
-from mjxgait.reference import load_default_reference, periodic_interp
-from mjxgait.types import Trajectory
+from mjxgait.analysis import gait
+from mjxgait.analysis.reference import load_default_reference, periodic_interp
+from mjxgait.core.types import Trajectory
 
 DT, T = 0.01, 1200
 P, STANCE, V = 1.1, 0.60, 1.25            # stride [s], stance share, speed [m/s]
@@ -174,13 +174,13 @@ def test_reference_phase_zero_is_heel_strike():
 
 def test_leg_length_matches_model():
     import mujoco
-    from mjxgait.model import _resolve
+    from mjxgait.body.model import _resolve
     m = mujoco.MjModel.from_xml_path(str(_resolve("gait2d")))
     assert gait.leg_length_m(m) == pytest.approx(gait.LEG_LENGTH_M, abs=0.002)
 
 
 def test_figures_written(batch, tmp_path):
-    from mjxgait import plots_gait
+    from mjxgait.output import plots_gait
     tr, _, out = batch
     one = tr._replace(**{k: np.asarray(v)[1] for k, v in tr._asdict().items() if k != "t"})
     figs = plots_gait.gait_figures(one, out["chatter"][0], REF, tmp_path, skip_s=0.5)
@@ -191,7 +191,7 @@ def test_figures_written(batch, tmp_path):
 def test_event_cost_terms_rank_human_like_first(batch):
     """gait_costs.event_terms (the objective's stance / hs_corr terms) on the same gaits:
     the clean walk scores best on both; chatter, running and a late joint pattern lose."""
-    from mjxgait import gait_costs
+    from mjxgait.analysis import gait_costs
     tr, _, _ = batch
     t = {k: np.asarray(v) for k, v in gait_costs.event_terms(tr, CURVES, skip_s=0.5, dt=DT).items()}
     clean, chat, run, harness, shifted = range(5)

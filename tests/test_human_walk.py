@@ -1,11 +1,12 @@
 """The shipped harness-free human_walk gait (issue 12 item 8): re-simulated for 5 s on the
 CPU, it does not fall, its feet carry the body, each foot's stance is in a human range and
-there is no flight phase, measured with the chatter-proof events of mjxgait.gait."""
+there is no flight phase, measured with the chatter-proof events of mjxgait.analysis.gait."""
 import jax
 import numpy as np
 import pytest
 
-from mjxgait import build_experiment, gait, load_config
+from mjxgait import build_experiment, load_config
+from mjxgait.analysis import gait
 
 
 @pytest.mark.slow

@@ -4,11 +4,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait.hybrid import HybridController
-from mjxgait.network import make_controller
-from mjxgait.params import ParamSpec
-from mjxgait.reflex import ReflexController
-from mjxgait.types import Sensors
+from mjxgait.spinal.hybrid import HybridController
+from mjxgait.spinal.network import make_controller
+from mjxgait.core.params import ParamSpec
+from mjxgait.spinal.reflex import ReflexController
+from mjxgait.core.types import Sensors
 
 
 def sensors(k):
@@ -89,8 +89,8 @@ def test_muscle8_reflex_from_config_and_stance_gate():
     """The config arch builds the 8-CPG network + gait reflexes (reflex.* names, the thesis's
     ungated max merge by default); with the stance gate a leg in the air gets no reflex
     excitation."""
-    from mjxgait.config import ConfigError, load_config
-    from mjxgait.experiment import make_controller_from_config
+    from mjxgait.scenario.config import ConfigError, load_config
+    from mjxgait.scenario.experiment import make_controller_from_config
     ctrl = make_controller_from_config(load_config("human_walk_cpg"))
     names = ctrl.spec.names
     assert any(n.startswith("reflex.gh.") for n in names) and any(n.startswith("muscle.") for n in names)

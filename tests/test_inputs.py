@@ -10,9 +10,9 @@ import warnings
 import numpy as np
 import pytest
 
-from mjxgait import simulate, sweep
-from mjxgait.cli import load_params, run_main
-from mjxgait.config import ConfigWarning, load_config, to_toml
+from mjxgait.cli import simulate, sweep
+from mjxgait.cli.common import load_params, run_main
+from mjxgait.scenario.config import ConfigWarning, load_config, to_toml
 
 TINY = ["duration_s=0.3", "objective.skip_s=0.1", "optimizer.population=4", "output.video=false"]
 
@@ -116,7 +116,7 @@ def test_skip_longer_than_the_run_is_clamped_with_a_warning(capsys):
 
 
 def test_parameter_file_missing_a_parameter(tmp_path, capsys):
-    from mjxgait.experiment import build_experiment
+    from mjxgait.scenario.experiment import build_experiment
     ex = build_experiment(load_config(None, TINY))
     full = ex.spec.to_dict(ex.spec.defaults(free_only=True))
     gone = ex.spec.free_names[1]

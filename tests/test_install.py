@@ -30,7 +30,7 @@ def test_wheel_installs_and_runs_from_anywhere(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(site), JAX_PLATFORMS="cpu")
     py = lambda *a, **k: subprocess.run([sys.executable, *a], cwd=work, env=env, capture_output=True,  # noqa: E731
                                         text=True, timeout=300, **k)
-    r = py("-c", "import mjxgait, mjxgait.resources as r; print(mjxgait.__file__); print(r.models_dir())")
+    r = py("-c", "import mjxgait, mjxgait.core.resources as r; print(mjxgait.__file__); print(r.models_dir())")
     assert r.returncode == 0, r.stderr
     assert all(line.startswith(str(site)) for line in r.stdout.split()), r.stdout
     out = tmp_path / "run"

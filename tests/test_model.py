@@ -1,4 +1,4 @@
-"""gait2d model and mjxgait.model readers: compiles in C and MJX, MJX == C, joint signs,
+"""gait2d model and mjxgait.body.model readers: compiles in C and MJX, MJX == C, joint signs,
 fibre lengths, harness, ground reaction, gradients, sensors.
 
 One module-scoped jitted, vmapped 2 s rollout (3 cases) serves several tests.
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjxgait.model import HarnessConfig, apply_harness, harness_force, harness_wrench, load_model, sensors
-from mjxgait.types import JOINT_NAMES, MUSCLE_NAMES
+from mjxgait.body.model import HarnessConfig, apply_harness, harness_force, harness_wrench, load_model, sensors
+from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 
 N_CMP = 1000      # MJX vs C: 1 s at 1 ms
 N_ROLL = 2000     # harness / fall: 2 s

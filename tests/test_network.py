@@ -7,10 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import mlr, report
-from mjxgait.network import ARCHS, b2_weight, make_controller
-from mjxgait.params import ParamError
-from mjxgait.types import MUSCLE_NAMES, Sensors
+from mjxgait.spinal import mlr
+from mjxgait.analysis import rhythm
+from mjxgait.spinal.network import ARCHS, b2_weight, make_controller
+from mjxgait.core.params import ParamError
+from mjxgait.core.types import MUSCLE_NAMES, Sensors
 
 DT = 0.005
 WALKING = ("joint6", "muscle8", "phase4")
@@ -136,19 +137,19 @@ def test_single_joint_sigma_override_sets_frequency():
         fs[sig] = (len(z) - 1) / ((z[-1] - z[0]) * DT)
     assert abs(fs[75.0] - 0.600) < 0.03 and abs(fs[21.0] - 0.297) < 0.025, fs
     # §5.1.2 schedule (75 -> 21, here at 20 s of 40 s): the per-segment frequency that
-    # simulate reports (report.segment_frequencies on the F - E output) follows Eq. 5.1 to 3 %
+    # simulate reports (rhythm.segment_frequencies on the F - E output) follows Eq. 5.1 to 3 %
     sched = make_controller("single_joint", dt=DT, mlr=mlr.sigma_step_single_joint(t_change=20.0))
     _, aux = rollout(sched, sched.spec.defaults(), 8000, still_sensors)
     s = np.asarray(aux["sigma_s"])
     assert s[0] == 75.0 and s[-1] == 21.0
     t = DT * np.arange(1, 8001)
-    segs = report.constant_segments(t, s)
+    segs = rhythm.constant_segments(t, s)
     assert [(a, b, v) for a, b, v in segs] == [(0.0, 20.0, 75.0), (20.0, 40.0, 21.0)]
     rg = np.asarray(aux["rg"])[:, 0, 0]
     for method in ("crossings", "fft"):
-        f = report.segment_frequencies(t, rg[:, 0] - rg[:, 1], segs, settle_s=3.0, method=method)
+        f = rhythm.segment_frequencies(t, rg[:, 0] - rg[:, 1], segs, settle_s=3.0, method=method)
         for fk, (_, _, sig) in zip(f, segs):
-            assert abs(fk / report.eq51_frequency(sig) - 1) < 0.03, (method, sig, fk)
+            assert abs(fk / rhythm.eq51_frequency(sig) - 1) < 0.03, (method, sig, fk)
 
 
 def test_spec_round_trip_and_rejects_bad_files(ctrls, tmp_path):

@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait.neurons import RGParams, RGState, mn, pf, rg_deriv, rg_vdp_deriv, rk4, sn
+from mjxgait.spinal.neurons import RGParams, RGState, mn, pf, rg_deriv, rg_vdp_deriv, rk4, sn
 
 DT = 0.005
 P51 = RGParams(tau_m=0.5, tau_s=10.0, sigma_f=3.0, W_o=0.2)           # single joint (§5.1, see below)

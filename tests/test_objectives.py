@@ -4,9 +4,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import objectives as O
-from mjxgait.reference import load_default_reference, periodic_interp
-from mjxgait.types import JOINT_NAMES, Trajectory
+from mjxgait.analysis import objectives as O
+from mjxgait.analysis.reference import load_default_reference, periodic_interp
+from mjxgait.core.types import JOINT_NAMES, Trajectory
 
 DT, T = 0.01, 600
 

@@ -6,9 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait.optimize import (HISTORY_COLUMNS, CMAConfig, init_state, make_generation, refine, run_cmaes,
-                              to_bounded, to_unbounded)
-from mjxgait.params import Param, ParamSpec
+from mjxgait.search.bounds import to_bounded, to_unbounded
+from mjxgait.search.optimize import HISTORY_COLUMNS, CMAConfig, init_state, make_generation, run_cmaes
+from mjxgait.search.refine import refine
+from mjxgait.core.params import Param, ParamSpec
 
 
 def box_spec(n, default=2.0, lo=-3.0, hi=5.0):

@@ -4,7 +4,7 @@ import pytest
 
 
 def test_sub_and_prefixed_read_by_name():
-    from mjxgait.params import Param, ParamError, ParamSpec
+    from mjxgait.core.params import Param, ParamError, ParamSpec
     spec = ParamSpec((Param("a.x", 1.0, 0, 2), Param("b.y", 2.0, 0, 3), Param("a.z", 3.0, 0, 4)))
     sub, idx = spec.sub("a")
     assert sub.names == ("x", "z") and list(idx) == [0, 2]

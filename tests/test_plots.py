@@ -2,7 +2,7 @@
 muscles per leg."""
 import numpy as np
 
-from mjxgait import plots
+from mjxgait.output import plots
 
 
 def _capture(monkeypatch):

@@ -9,8 +9,8 @@ import jax
 import numpy as np
 import pytest
 
-from mjxgait import reference as R
-from mjxgait.types import JOINT_NAMES, MUSCLE_NAMES
+from mjxgait.analysis import reference as R
+from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 # the project's shared folder sits beside the checkout (also in CI)
@@ -73,8 +73,8 @@ def test_shipped_reference_without_shared_data(tmp_path):
                 raise PermissionError("shared data hidden: " + str(args[0]))
         sys.addaudithook(hook)
         import numpy as np
-        from mjxgait.reference import load_default_reference
-        from mjxgait.score import xcorr
+        from mjxgait.analysis.reference import load_default_reference
+        from mjxgait.analysis.score import xcorr
         r = load_default_reference(["hip_r", "knee_r"])
         s = np.tile(r.mean, (1, 3))[None]
         print(float(xcorr(s, r, 0.01, np.array([1.0]), 10)[0][0]))

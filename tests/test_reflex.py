@@ -1,11 +1,11 @@
-"""Behaviour of the reflex balance controller (mjxgait/reflex.py) with hand-built sensors."""
+"""Behaviour of the reflex balance controller (mjxgait/spinal/reflex.py) with hand-built sensors."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import reflex as rx
-from mjxgait.types import MUSCLE_NAMES, MUSCLES_PER_LEG, Sensors
+from mjxgait.spinal import reflex as rx
+from mjxgait.core.types import MUSCLE_NAMES, MUSCLES_PER_LEG, Sensors
 
 SPEC = rx.reflex_spec()
 P0 = jnp.asarray(SPEC.defaults())

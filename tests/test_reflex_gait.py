@@ -1,4 +1,4 @@
-"""Reflex walking controller (mjxgait/reflex_gait.py, reflex_sg2015.py): each reflex against its
+"""Reflex walking controller (mjxgait/spinal/reflex_gait.py, reflex_sg2015.py): each reflex against its
 afferent with the published sign, gain and loop delay, driven tick by tick with hand-built
 sensors (no MJX)."""
 import math
@@ -8,10 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import reflex_gait as rg
-from mjxgait.config import ConfigError, load_config
-from mjxgait.experiment import make_controller_from_config
-from mjxgait.types import MUSCLE_NAMES, Sensors
+from mjxgait.spinal import reflex_gait as rg
+from mjxgait.scenario.config import ConfigError, load_config
+from mjxgait.scenario.experiment import make_controller_from_config
+from mjxgait.core.types import MUSCLE_NAMES, Sensors
 
 M = {n: i for i, n in enumerate(MUSCLE_NAMES)}
 DT = 0.005
@@ -173,8 +173,9 @@ def test_config_registration():
 
 def test_walk_start_pose_touches_ground_and_shipped_params_load():
     import mujoco
-    from mjxgait import model as mdl, sim
-    from mjxgait.config import SWEEPS_DIR
+    from mjxgait.body import model as mdl
+    from mjxgait.body import sim
+    from mjxgait.scenario.config import SWEEPS_DIR
     gm = mdl.load_model("gait2d")
     q = sim.pose_qpos(gm, "walk")
     assert np.allclose(q[gm.joint_qpos], [sim.WALK_POSE[n] for n in ("hip_r", "knee_r", "ankle_r",

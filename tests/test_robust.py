@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mjxgait import build_experiment, load_config
-from mjxgait.config import ConfigError
-from mjxgait.experiment import reduce_starts
+from mjxgait.scenario.config import ConfigError
+from mjxgait.scenario.experiment import reduce_starts
 
 
 def test_reduce_starts_min_mean_and_failures():

@@ -4,8 +4,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait.reference import load_default_reference, periodic_interp
-from mjxgait.score import pattern_bank, xcorr, xcorr_full, xcorr_smooth
+from mjxgait.analysis.reference import load_default_reference, periodic_interp
+from mjxgait.analysis.score import pattern_bank, xcorr, xcorr_full, xcorr_smooth
 
 DT = 0.01
 N = 700

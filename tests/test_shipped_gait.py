@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mjxgait import build_experiment, load_config
-from mjxgait.report import dominant_frequency
+from mjxgait.analysis.rhythm import dominant_frequency
 
 
 @pytest.mark.slow

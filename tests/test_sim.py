@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait import model as mdl
-from mjxgait import sim
-from mjxgait.openloop import OpenLoopController
+from mjxgait.body import model as mdl
+from mjxgait.body import sim
+from mjxgait.spinal.openloop import OpenLoopController
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,1 @@
+"""Gait analysis: the human reference, cross-correlation scores, gait events and measures, objective terms, rhythm analysis."""

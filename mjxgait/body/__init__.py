@@ -1,0 +1,1 @@
+"""The body: the MuJoCo/MJX musculoskeletal model, sensors, harness, and the batched rollout."""

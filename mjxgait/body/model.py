@@ -1,0 +1,320 @@
+"""The MJX musculoskeletal model (thesis ch. 3): loading, sensor readout, muscle power and
+the supportive harness.
+
+``load_model("gait2d")`` reads ``models/gait2d.xml`` (built by ``scripts/build_gait2d.py``
+from SCONE H0918) into a :class:`GaitModel`, which holds the MuJoCo C model, its MJX copy
+and the index arrays every other module uses. :func:`sensors`, :func:`muscle_power` and
+:func:`apply_harness` are pure JAX functions of one ``mjx.Data`` (vmap for a batch).
+
+Timing note: after ``mjx.step`` the derived fields of ``data`` (actuator length/velocity/
+force, touch sensors, body poses) belong to the state *before* the step's integration,
+while ``qpos``/``qvel`` are the new state (MuJoCo semantics); readouts lag one physics step.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mjxgait.core._mjx import mjx
+
+from mjxgait.core.resources import models_dir
+from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES, Sensors
+
+MODELS_DIR = models_dir()       # the package's copy in a wheel, else the repository's models/
+G = 9.81
+
+_forward = jax.jit(mjx.forward)
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".xml" or p.is_absolute() or len(p.parts) > 1:
+        path = p
+    else:
+        path = MODELS_DIR / f"{p}.xml"
+    if not path.is_file():
+        known = sorted(x.stem for x in MODELS_DIR.glob("*.xml"))
+        raise FileNotFoundError(f"model file not found: {path} (known model names: {known}; "
+                                f"gait2d is built by scripts/build_gait2d.py, gait2d_walk by its --walk)")
+    return path
+
+
+@dataclass(frozen=True, eq=False)       # eq=False: hashable by identity (closed over by jit)
+class GaitModel:
+    """A loaded model and its index arrays (all numpy, static under jit).
+
+    Attributes:
+      name, path:          model name and XML file.
+      mj_model:            mujoco.MjModel (C).
+      mjx_model:           mjx.Model (``impl="jax"``, differentiable).
+      timestep:            physics step [s].
+      muscle_actuator_ids: (18,) actuator ids in MUSCLE_NAMES order (index ``data.ctrl``).
+      muscle_act_adr:      (18,) addresses in ``data.act`` (activation) of those actuators.
+      joint_qpos, joint_qvel: (6,) qpos / qvel addresses of JOINT_NAMES.
+      pelvis_qpos, pelvis_qvel: (3,) addresses of pelvis x (forward), z (up), tilt.
+      heel_touch_adr, toe_touch_adr: (2,) ``sensordata`` addresses [right, left] [N].
+      lopt, lslack:        (18,) optimal fibre / tendon slack length [m] (from lengthrange).
+      fmax:                (18,) H0918 max isometric force [N] (the actuator peak force is
+                           fmax * cos(pennation): pennation folded into the force).
+      pennation:           (18,) pennation angle at lopt [rad] (H0918).
+      body_weight:         total mass * 9.81 [N].
+      stand_qpos:          (nq,) keyframe "stand".
+      pelvis_body:         pelvis body id; pelvis_ipos: (3,) pelvis COM in its frame [m].
+      foot_geoms:          (4,) contact sphere geom ids heel_r, toe_r, heel_l, toe_l.
+    """
+
+    name: str
+    path: Path
+    mj_model: mujoco.MjModel
+    mjx_model: mjx.Model
+    timestep: float
+    muscle_actuator_ids: np.ndarray
+    muscle_act_adr: np.ndarray
+    joint_qpos: np.ndarray
+    joint_qvel: np.ndarray
+    pelvis_qpos: np.ndarray
+    pelvis_qvel: np.ndarray
+    heel_touch_adr: np.ndarray
+    toe_touch_adr: np.ndarray
+    lopt: np.ndarray
+    lslack: np.ndarray
+    fmax: np.ndarray
+    pennation: np.ndarray
+    body_weight: float
+    stand_qpos: np.ndarray
+    pelvis_body: int
+    pelvis_ipos: np.ndarray
+    foot_geoms: np.ndarray
+
+    def standing_qpos(self) -> np.ndarray:
+        """(nq,) qpos of the "stand" keyframe (feet flat on the floor, 1 mm penetration)."""
+        return self.stand_qpos.copy()
+
+    @property
+    def joint_range(self) -> np.ndarray:
+        """(6, 2) lower/upper joint limits [rad] in JOINT_NAMES order (``jnt_range``)."""
+        jid = [int(np.nonzero(self.mj_model.jnt_qposadr == a)[0][0]) for a in self.joint_qpos]
+        return np.asarray(self.mj_model.jnt_range[jid], np.float32)
+
+    @property
+    def harness_anchor_height(self) -> float:
+        """Default harness rail height [m]: standing pelvis height + 0.7 m rest length +
+        0.03 m pre-stretch (150 N, about 20 % of body weight at the standing pose)."""
+        return float(self.stand_qpos[self.pelvis_qpos[1]]) + 0.7 + 0.03
+
+    def make_data(self, qpos=None, qvel=None) -> mjx.Data:
+        """``mjx.Data`` at ``qpos`` (default: standing keyframe) and ``qvel`` (default 0)
+        with the derived fields (actuator lengths, sensors, contacts) of a forward pass.
+        Concrete inputs: MuJoCo C ``mj_forward`` + ``mjx.put_data`` (instant). Traced
+        inputs (inside jit/vmap): ``mjx.forward``. Both give the same pytree structure."""
+        q = self.stand_qpos if qpos is None else qpos
+        if not any(isinstance(x, jax.core.Tracer) for x in (q, qvel)):
+            d = mujoco.MjData(self.mj_model)
+            d.qpos[:] = np.asarray(q, np.float64)
+            if qvel is not None:
+                d.qvel[:] = np.asarray(qvel, np.float64)
+            mujoco.mj_forward(self.mj_model, d)
+            return mjx.put_data(self.mj_model, d, impl="jax")
+        d = mjx.make_data(self.mjx_model)
+        d = d.replace(qpos=jnp.asarray(q, d.qpos.dtype))
+        if qvel is not None:
+            d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
+        return _forward(self.mjx_model, d)
+
+
+def _ids(m, objtype, names) -> np.ndarray:
+    out = []
+    for n in names:
+        i = mujoco.mj_name2id(m, objtype, n)
+        if i < 0:
+            raise ValueError(f"model lacks {objtype.name} {n!r}")
+        out.append(i)
+    return np.asarray(out, np.int32)
+
+
+def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = None,
+               iterations: int | None = None, ls_iterations: int | None = None,
+               integrator: str | None = None) -> GaitModel:
+    """Load a model by name (``models/<name>.xml``) or path; override solver options.
+
+    ``integrator``: "Euler" (default in gait2d, the MJX-correct choice for muscles) or
+    "RK4"/"implicitfast". Raises FileNotFoundError for a missing file.
+    """
+    path = _resolve(name_or_path)
+    m = mujoco.MjModel.from_xml_path(str(path))
+    if timestep:
+        m.opt.timestep = float(timestep)
+    if iterations:
+        m.opt.iterations = int(iterations)
+    if ls_iterations:
+        m.opt.ls_iterations = int(ls_iterations)
+    if integrator:
+        m.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+    O = mujoco.mjtObj
+    act = _ids(m, O.mjOBJ_ACTUATOR, MUSCLE_NAMES)
+    jnt = _ids(m, O.mjOBJ_JOINT, JOINT_NAMES)
+    pel = _ids(m, O.mjOBJ_JOINT, ("pelvis_tx", "pelvis_tz", "pelvis_tilt"))
+    sens = {n: _ids(m, O.mjOBJ_SENSOR, (f"{n}_r", f"{n}_l")) for n in ("heel", "toe")}
+    lr = m.actuator_lengthrange[act]
+    rng = m.actuator_gainprm[act, :2]
+    lopt = (lr[:, 1] - lr[:, 0]) / (rng[:, 1] - rng[:, 0])
+    lslack = lr[:, 0] - lopt * rng[:, 0]
+
+    def numeric(name, default):
+        i = mujoco.mj_name2id(m, O.mjOBJ_NUMERIC, name)
+        if i < 0:
+            return default
+        a = m.numeric_adr[i]
+        return np.asarray(m.numeric_data[a:a + m.numeric_size[i]])[act]
+
+    pen = numeric("muscle_pennation", np.zeros(len(act)))
+    fmax = numeric("muscle_fmax", m.actuator_gainprm[act, 2] / np.cos(pen))
+    key = mujoco.mj_name2id(m, O.mjOBJ_KEY, "stand")
+    stand = m.key_qpos[key].copy() if key >= 0 else m.qpos0.copy()
+    pelvis = mujoco.mj_name2id(m, O.mjOBJ_BODY, "pelvis")
+    return GaitModel(
+        name=path.stem, path=path, mj_model=m, mjx_model=mjx.put_model(m, impl="jax"),
+        timestep=float(m.opt.timestep), muscle_actuator_ids=act,
+        muscle_act_adr=np.asarray(m.actuator_actadr[act] + m.actuator_actnum[act] - 1, np.int32),
+        joint_qpos=m.jnt_qposadr[jnt].astype(np.int32), joint_qvel=m.jnt_dofadr[jnt].astype(np.int32),
+        pelvis_qpos=m.jnt_qposadr[pel].astype(np.int32), pelvis_qvel=m.jnt_dofadr[pel].astype(np.int32),
+        heel_touch_adr=m.sensor_adr[sens["heel"]].astype(np.int32),
+        toe_touch_adr=m.sensor_adr[sens["toe"]].astype(np.int32),
+        lopt=lopt.astype(np.float32), lslack=lslack.astype(np.float32),
+        fmax=np.asarray(fmax, np.float32), pennation=np.asarray(pen, np.float32),
+        body_weight=float(np.sum(m.body_mass) * G), stand_qpos=stand,
+        pelvis_body=int(pelvis), pelvis_ipos=m.body_ipos[pelvis].astype(np.float32),
+        foot_geoms=_ids(m, O.mjOBJ_GEOM, ("heel_r", "toe_r", "heel_l", "toe_l")))
+
+
+# --- readouts -----------------------------------------------------------------------------
+def _actuator_velocity(data) -> jax.Array:
+    """mjx 3.17 keeps actuator_velocity in ``data._impl`` (direct access is deprecated)."""
+    impl = getattr(data, "_impl", None)
+    return impl.actuator_velocity if impl is not None and hasattr(impl, "actuator_velocity") \
+        else data.actuator_velocity
+
+
+def sensors(gm: GaitModel, data: mjx.Data) -> Sensors:
+    """Afferent signals of one candidate (thesis §3.4.2), units as in :class:`Sensors`:
+    fibre length (l - lslack)/lopt [lopt], lengthening velocity [lopt/s], tension / Fmax,
+    vertical heel/toe touch forces / body weight, trunk lean = -pelvis tilt [rad] (torso
+    welded to the pelvis), joint angles [rad] and velocities [rad/s], pelvis origin [m]."""
+    a = gm.muscle_actuator_ids
+    lopt = jnp.asarray(gm.lopt)
+    pq, pv = gm.pelvis_qpos, gm.pelvis_qvel
+    return Sensors(
+        muscle_length=(data.actuator_length[a] - gm.lslack) / lopt,
+        muscle_velocity=_actuator_velocity(data)[a] / lopt,
+        muscle_force=jnp.maximum(-data.actuator_force[a], 0.0) / gm.fmax,
+        grf_heel=data.sensordata[gm.heel_touch_adr] / gm.body_weight,
+        grf_toe=data.sensordata[gm.toe_touch_adr] / gm.body_weight,
+        trunk_angle=-data.qpos[pq[2]],
+        trunk_angvel=-data.qvel[pv[2]],
+        joint_angle=data.qpos[gm.joint_qpos],
+        joint_vel=data.qvel[gm.joint_qvel],
+        pelvis_pos=data.qpos[pq[:2]],
+        pelvis_vel=data.qvel[pv[:2]],
+    )
+
+
+def muscle_power(gm: GaitModel, data: mjx.Data) -> jax.Array:
+    """(18,) mechanical power of each muscle [W] = tension * shortening speed
+    (MuJoCo: actuator_force <= 0 is the pull, actuator_velocity > 0 lengthening, so
+    P = actuator_force * actuator_velocity; > 0 while doing positive work)."""
+    a = gm.muscle_actuator_ids
+    return data.actuator_force[a] * _actuator_velocity(data)[a]
+
+
+# --- supportive harness (thesis §3.1.0.2 Eq. 3.2, §3.3.2.1) ---------------------------
+@dataclass(frozen=True)
+class HarnessConfig:
+    """Elastic harness from a rail at ``anchor_height`` to an attachment point on the trunk.
+
+    enabled: switch; k: stiffness [N/m] (5 kN/m, Eq. 3.2); rest_length: L0 [m] (0.7 m);
+    anchor_height: absolute rail height [m]; <= 0 -> standing attachment height + L0 +
+    0.03 m (gait2d: 2.176 m with the shoulder attachment, 1.676 m with the pelvis one;
+    GAIT2DE used about 1.7 m at the pelvis). The default carries about 25 % of the body
+    weight at the stand pose; damping: viscous coefficient on the elastic's
+    stretch rate [N s/m], <= 0 -> 400 (about 0.3 of critical for the whole body on k);
+    follow: anchor x follows "com" (whole-body centre of mass, thesis §3.3.2.1), "pelvis"
+    (the attachment point: a purely vertical pull) or "feet" (mean x of the four foot
+    spheres, GAIT2DE §3.1.0.2; can run away once the feet leave the floor);
+    attach_height: attachment point [m] above the pelvis origin along the trunk axis
+    (torso welded to the pelvis, so the wrench still goes on the pelvis body). Default
+    0.5 = shoulders, as in the thesis' OpenSim model (§3.3.2.1, Fig. 3.6), which hangs the
+    body below the attachment so the trunk cannot tip over; 0 = pelvis (GAIT2DE), where a
+    relaxed trunk falls backwards around the pelvis. The default anchor height follows it
+    (standing attachment height + L0 + 0.03 m).
+    """
+
+    enabled: bool = True
+    k: float = 5000.0
+    rest_length: float = 0.7
+    anchor_height: float = 0.0
+    damping: float = 0.0
+    follow: str = "com"
+    attach_height: float = 0.5
+
+    def __post_init__(self):
+        if self.follow not in ("com", "feet", "pelvis"):
+            raise ValueError(f"harness.follow must be 'com', 'feet' or 'pelvis', got {self.follow!r}")
+        if self.k < 0 or self.rest_length <= 0:
+            raise ValueError("harness.k must be >= 0 and harness.rest_length > 0")
+
+
+DEFAULT_HARNESS_DAMPING = 400.0
+
+
+def harness_force(gm: GaitModel, cfg: HarnessConfig, data: mjx.Data) -> jax.Array:
+    """(3,) world force on the attachment point [N]: tension only when stretched (Eq. 3.2
+    without the sign convention), k (d - L0) + c d', clipped at >= 0, along
+    attachment -> anchor. The anchor slides with the body, so only the pelvis' vertical
+    velocity enters d' (no horizontal drag). Eq. 3.2's "-F_p/2" (half the previous
+    frame's force, GAIT2DE's dissipation) is replaced by this viscous term (stateless)."""
+    pq, pv = gm.pelvis_qpos, gm.pelvis_qvel
+    tilt, h = data.qpos[pq[2]], cfg.attach_height
+    # attachment point: trunk axis in world = (-sin t, 0, cos t) for hinge axis (0,-1,0)
+    px = data.qpos[pq[0]] - h * jnp.sin(tilt)
+    pz = data.qpos[pq[1]] + h * jnp.cos(tilt)
+    vz = data.qvel[pv[1]] - h * jnp.sin(tilt) * data.qvel[pv[2]]
+    H = cfg.anchor_height if cfg.anchor_height > 0 else gm.harness_anchor_height + h
+    c = cfg.damping if cfg.damping > 0 else DEFAULT_HARNESS_DAMPING
+    if cfg.follow == "feet":
+        ax = jnp.mean(data.geom_xpos[gm.foot_geoms, 0])
+    elif cfg.follow == "com":
+        ax = data.subtree_com[gm.pelvis_body, 0]
+    else:
+        ax = px
+    dx, dz = ax - px, H - pz                    # attachment -> anchor
+    dist = jnp.sqrt(dx * dx + dz * dz + 1e-12)
+    ddot = -dz * vz / dist                      # d/dt |A - P| with A moving horizontally
+    tension = jnp.where(dist > cfg.rest_length,
+                        jnp.maximum(cfg.k * (dist - cfg.rest_length) + c * ddot, 0.0), 0.0)
+    return jnp.stack([tension * dx / dist, jnp.zeros_like(dx), tension * dz / dist])
+
+
+def harness_wrench(gm: GaitModel, cfg: HarnessConfig, data) -> jax.Array:
+    """(6,) [force, torque] in world axes for ``xfrc_applied[pelvis]``: the harness force
+    acts on the attachment point, so the wrench at the pelvis COM adds (point - COM) x F.
+    ``data`` needs ``qpos``, ``qvel``, ``subtree_com``/``geom_xpos`` (MuJoCo C data works too)."""
+    f = harness_force(gm, cfg, data)
+    tilt = data.qpos[gm.pelvis_qpos[2]]
+    a = float(gm.pelvis_ipos[0])                # pelvis COM x offset in its frame
+    # hinge axis (0,-1,0): body x axis in world = (cos t, 0, sin t)
+    h = cfg.attach_height
+    r = jnp.stack([-a * jnp.cos(tilt) - h * jnp.sin(tilt), jnp.zeros_like(tilt),
+                   -a * jnp.sin(tilt) + h * jnp.cos(tilt)])     # attachment point - COM
+    return jnp.concatenate([f, jnp.cross(r, f)])
+
+
+def apply_harness(gm: GaitModel, cfg: HarnessConfig, data: mjx.Data) -> mjx.Data:
+    """Write the harness wrench into ``data.xfrc_applied[pelvis]``; no-op if disabled."""
+    if not cfg.enabled:
+        return data
+    w = harness_wrench(gm, cfg, data).astype(data.xfrc_applied.dtype)
+    return data.replace(xfrc_applied=data.xfrc_applied.at[gm.pelvis_body].set(w))

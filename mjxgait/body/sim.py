@@ -1,0 +1,256 @@
+"""Closed-loop rollout of a spinal controller with the MJX musculoskeletal model.
+
+Time is three nested ``lax.scan``/``fori_loop`` levels::
+
+    record sample (record_dt, e.g. 10 ms)      -> one Trajectory row
+      control tick (control_dt, e.g. 5 ms)     -> sensors -> controller.step -> excitation
+        physics step (model timestep, 1 ms)    -> harness force -> mjx.step
+
+A candidate that falls (pelvis too low, trunk lean too large) or whose state becomes
+non-finite is *frozen*: its MJX state stops changing from that tick on (``jnp.where``
+per leaf, no Python control flow), so its metrics are those of the moment of the fall
+and a NaN never spreads. ``rollout_batch`` vmaps one rollout over a leading batch of
+parameter vectors and splits a large population into chunks (``lax.map``).
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjxgait.body import model as mdl
+from mjxgait.core._mjx import mjx
+from mjxgait.core.types import Trajectory
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Static rollout settings (hashable).
+
+    duration_s: simulated time [s]; control_dt: controller tick [s] (a multiple of the
+    model timestep); record_dt: trajectory sampling [s] (a multiple of control_dt);
+    fall_height: pelvis height [m] under which the candidate has fallen; max_trunk_lean:
+    |trunk angle| [rad] over which it has fallen; init_speed: initial forward pelvis
+    speed [m/s]; harness: supportive harness (thesis §3.3.2.1); init_pose: "stand" (the
+    model's keyframe) or "walk" (:data:`WALK_POSE`, right heel strike).
+    """
+
+    duration_s: float = 3.0
+    control_dt: float = 0.005
+    record_dt: float = 0.01
+    fall_height: float = 0.55
+    max_trunk_lean: float = 1.0
+    init_speed: float = 0.0
+    harness: mdl.HarnessConfig = field(default_factory=mdl.HarnessConfig)
+    unroll: int = 1
+    init_pose: str = "stand"
+
+    def __post_init__(self):
+        if self.init_pose not in INIT_POSES:
+            raise ValueError(f"sim.init_pose must be one of {INIT_POSES}, got {self.init_pose!r}")
+
+    def counts(self, timestep: float) -> tuple[int, int, int]:
+        """(n_records, ticks per record, physics steps per tick), checked to be integers."""
+        def ratio(a, b, what):
+            r = a / b
+            n = int(round(r))
+            if n < 1 or abs(r - n) > 1e-6 * max(1.0, r):
+                raise ValueError(f"{what}: {a} is not a positive multiple of {b}")
+            return n
+        sub = ratio(self.control_dt, timestep, "sim.control_dt vs model timestep")
+        ticks = ratio(self.record_dt, self.control_dt, "sim.record_dt vs sim.control_dt")
+        n_rec = ratio(self.duration_s, self.record_dt, "duration_s vs sim.record_dt")
+        return n_rec, ticks, sub
+
+
+class Metrics(NamedTuple):
+    """Per-candidate outcome (scalars; a batch adds a leading axis)."""
+
+    distance_m: jax.Array      # pelvis x at fall (or end) minus initial x
+    fell: jax.Array            # bool: fell before the end
+    fall_time_s: jax.Array     # time of the fall, = duration if it did not fall
+    failed: jax.Array          # bool: the state became non-finite (NaN/inf)
+    work_pos_j: jax.Array      # positive muscle work sum(max(0, P)) dt [J] (thesis §4.3.2)
+    duration_s: jax.Array      # simulated time
+
+
+class RolloutResult(NamedTuple):
+    traj: Trajectory
+    aux: dict                  # controller signals at record rate, each (T, ...)
+    metrics: Metrics
+    qpos: jax.Array            # (T, nq) generalised positions at record rate (for rendering)
+
+
+class _Carry(NamedTuple):
+    d: mjx.Data                # physics state (frozen once the candidate is dead)
+    s: Any                     # Sensors of d
+    cs: Any                    # controller state
+    alive: jax.Array           # upright and finite so far
+    ok: jax.Array              # no non-finite state so far
+    t_fall: jax.Array          # time of the fall (duration if none)
+    work: jax.Array            # positive muscle work [J]
+    k: jax.Array               # control ticks done
+    x0: jax.Array              # initial pelvis x [m] (distance reference)
+
+
+def _finite(tree) -> jax.Array:
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(tree)
+              if jnp.issubdtype(x.dtype, jnp.floating)]
+    return jnp.all(jnp.stack(leaves)) if leaves else jnp.bool_(True)
+
+
+def _select(keep_new, new, old):
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(keep_new, a, b), new, old)
+
+
+#: Mid-stride start "walk" [rad], OpenSim signs: the shipped human reference cycle
+#: (mjxgait/data/reference_default.npz, Falisse et al. 2019 subject 1, 11-stride mean) at
+#: phase 0 = right initial contact, rounded to 0.1 deg; trunk upright as in "stand".
+WALK_POSE: dict[str, float] = {
+    "hip_r": 0.4765, "knee_r": -0.2129, "ankle_r": 0.0646,      # 27.3, -12.2, 3.7 deg
+    "hip_l": -0.2862, "knee_l": -0.2391, "ankle_l": 0.2391,     # -16.4, -13.7, 13.7 deg
+    "pelvis_tilt": 0.0,
+}
+INIT_POSES = ("stand", "walk")
+CONTACT_PENETRATION = 0.001     # [m] lowest foot sphere below the floor, as in the stand key
+
+
+def pose_qpos(gm: "mdl.GaitModel", pose: str = "stand") -> np.ndarray:
+    """(nq,) start posture: the "stand" keyframe, or :data:`WALK_POSE` with the pelvis height
+    set so that the lowest foot contact sphere sinks :data:`CONTACT_PENETRATION` into z = 0."""
+    q = gm.standing_qpos()
+    if pose == "stand":
+        return q
+    if pose not in INIT_POSES:
+        raise ValueError(f"unknown init pose {pose!r}; known: {INIT_POSES}")
+    m = gm.mj_model
+    for name, v in WALK_POSE.items():
+        q[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]] = v
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(m, d)
+    low = np.min(d.geom_xpos[gm.foot_geoms, 2] - m.geom_size[gm.foot_geoms, 0])
+    q[gm.pelvis_qpos[1]] -= low + CONTACT_PENETRATION
+    return q
+
+
+def initial_data(gm: "mdl.GaitModel", cfg: SimConfig) -> mjx.Data:
+    """Start posture ``cfg.init_pose`` with the configured initial forward speed."""
+    qvel = jnp.zeros(gm.mj_model.nv).at[gm.pelvis_qvel[0]].set(cfg.init_speed)
+    return gm.make_data(qpos=pose_qpos(gm, cfg.init_pose), qvel=qvel)
+
+
+def _stepper(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array):
+    """The record-sample scan body ``record(carry, _) -> (carry, (row, aux_row, qpos))`` of
+    one candidate with full parameter vector ``p``."""
+    _, n_ticks, n_sub = cfg.counts(gm.timestep)
+    m = gm.mjx_model
+    act_idx = jnp.asarray(gm.muscle_act_adr)
+    ctrl_idx = jnp.asarray(gm.muscle_actuator_ids)
+    hcfg = cfg.harness
+
+    def physics(_, d):
+        d = mdl.apply_harness(gm, hcfg, d)
+        return mjx.step(m, d)
+
+    def tick(c: _Carry, _):
+        t = (c.k + 1) * cfg.control_dt
+        cs_new, u, aux = ctrl.step(p, c.cs, c.s, c.k * cfg.control_dt)
+        u_ok = jnp.all(jnp.isfinite(u))
+        u = jnp.clip(jnp.where(u_ok, u, 0.0), 0.0, 1.0)
+        d_new = c.d.replace(ctrl=c.d.ctrl.at[ctrl_idx].set(u))
+        d_new = jax.lax.fori_loop(0, n_sub, physics, d_new, unroll=max(1, min(cfg.unroll, n_sub)))
+        finite = _finite((d_new.qpos, d_new.qvel, d_new.act)) & _finite(cs_new) & u_ok
+        s_new = mdl.sensors(gm, d_new)
+        upright = (s_new.pelvis_pos[1] > cfg.fall_height) & (jnp.abs(s_new.trunk_angle) < cfg.max_trunk_lean)
+        step_ok = c.alive & finite                 # frozen from the fall / blow-up on
+        d, s, cs = _select(step_ok, (d_new, s_new, cs_new), (c.d, c.s, c.cs))
+        power = jnp.where(step_ok, mdl.muscle_power(gm, d_new), 0.0)
+        work = c.work + jnp.sum(jnp.maximum(power, 0.0)) * cfg.control_dt
+        now_dead = c.alive & ~(finite & upright)
+        return _Carry(d, s, cs, c.alive & finite & upright, c.ok & (finite | ~c.alive),
+                      jnp.where(now_dead, t, c.t_fall), work, c.k + 1, c.x0), (u, aux)
+
+    def record(c: _Carry, _):
+        c, (u, aux) = jax.lax.scan(tick, c, None, length=n_ticks)
+        s = c.s
+        row = Trajectory(
+            t=c.k * cfg.control_dt, joint_angle=s.joint_angle, excitation=u[-1],
+            activation=c.d.act[act_idx], grf_heel=s.grf_heel, grf_toe=s.grf_toe,
+            pelvis_pos=s.pelvis_pos, pelvis_vel=s.pelvis_vel, trunk_angle=s.trunk_angle,
+            muscle_force=s.muscle_force, muscle_power=mdl.muscle_power(gm, c.d), alive=c.alive)
+        aux_row = jax.tree_util.tree_map(lambda a: a[-1], aux)
+        return c, (row, aux_row, c.d.qpos)
+
+    return record
+
+
+def rollout_start(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array,
+                  data0: mjx.Data | None = None) -> _Carry:
+    """The carry of one candidate at t = 0 (``data0`` default: :func:`initial_data`)."""
+    if abs(ctrl.dt - cfg.control_dt) > 1e-9:
+        raise ValueError(f"controller dt {ctrl.dt} != sim.control_dt {cfg.control_dt}")
+    d0 = initial_data(gm, cfg) if data0 is None else data0
+    p_ok = jnp.all(jnp.isfinite(p))            # a non-finite parameter fails the candidate
+    return _Carry(d0, mdl.sensors(gm, d0), ctrl.init(p), p_ok, p_ok, jnp.float32(cfg.duration_s),
+                  jnp.float32(0.0), jnp.int32(0), d0.qpos[gm.pelvis_qpos[0]])
+
+
+def rollout_advance(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array, carry: _Carry,
+                    n_records: int):
+    """Continue one candidate by ``n_records`` record samples (static int):
+    ``(carry, (Trajectory, aux, qpos))`` with a leading time axis of n_records. Chaining
+    advances gives exactly the samples of one longer rollout."""
+    return jax.lax.scan(_stepper(gm, ctrl, cfg, p), carry, None, length=int(n_records))
+
+
+def rollout_metrics(gm: "mdl.GaitModel", cfg: SimConfig, carry: _Carry) -> Metrics:
+    """Metrics of a carry (at the end of a rollout, or at a stage boundary)."""
+    return Metrics(
+        distance_m=carry.d.qpos[gm.pelvis_qpos[0]] - carry.x0, fell=~carry.alive & carry.ok,
+        fall_time_s=carry.t_fall, failed=~carry.ok, work_pos_j=carry.work,
+        duration_s=jnp.float32(cfg.duration_s))
+
+
+def rollout(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array,
+            data0: mjx.Data | None = None) -> RolloutResult:
+    """Simulate one candidate. ``p``: full controller parameter vector (ctrl.spec.n_all,).
+
+    Returns a :class:`RolloutResult` whose trajectory has ``n_records`` samples.
+    Pure: same inputs give the same outputs.
+    """
+    n_rec = cfg.counts(gm.timestep)[0]
+    c = rollout_start(gm, ctrl, cfg, p, data0)
+    c, (traj, aux, qpos) = rollout_advance(gm, ctrl, cfg, p, c, n_rec)
+    return RolloutResult(traj, aux, rollout_metrics(gm, cfg, c), qpos)
+
+
+@functools.lru_cache(maxsize=32)
+def make_rollout_fn(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, chunk: int = 0):
+    """Jitted ``P (B, n_all) -> RolloutResult`` with a leading batch axis on every leaf.
+
+    ``chunk > 0`` evaluates the batch ``chunk`` candidates at a time (``lax.map`` with
+    ``batch_size``), bounding device memory for large populations. Cached per
+    (model, controller, config, chunk) so repeated calls never recompile.
+    """
+    one = functools.partial(rollout, gm, ctrl, cfg)
+
+    def batched(P):
+        if chunk and P.shape[0] > chunk:
+            return jax.lax.map(one, P, batch_size=chunk)
+        return jax.vmap(one)(P)
+
+    return jax.jit(batched)
+
+
+def rollout_batch(gm, ctrl, cfg: SimConfig, P, chunk: int = 0) -> RolloutResult:
+    """Batched rollout over full parameter vectors ``P`` of shape (B, n_all)."""
+    P = jnp.asarray(P, jnp.float32)
+    if P.ndim != 2 or P.shape[1] != ctrl.spec.n_all:
+        raise ValueError(f"P must have shape (batch, {ctrl.spec.n_all}), got {P.shape}")
+    return make_rollout_fn(gm, ctrl, cfg, int(chunk))(P)

@@ -1,0 +1,1 @@
+"""Command-line shells: argument parsing, clear ``error:`` exits, progress; the mains of sweep, simulate, bench and export."""

@@ -1,0 +1,200 @@
+"""``python -m mjxgait.sweep [CONFIG] [--set key=value ...] [--out DIR] [--resume DIR]``
+
+Searches controller parameters with CMA-ES (evosax) on the batched MJX rollout, optionally
+refines the best by gradient ascent (optax), and writes to its run folder: the resolved
+``config.toml``, ``history.csv``, ``checkpoint.npz``, ``best_params.json``,
+``summary.json`` (SPEC contract), ``score_history.png``, the best gait's ``best/`` folder
+(summary, trajectory, figures, video) and ``population.npz``: the last evaluated
+generation's candidates ``theta (pop, n_free)``, their search-time ``fitness (pop,)`` (NaN
+where ``failed (pop,)``), every objective term ``term.<name> (pop,)``, ``names (n_free,)``
+(free parameter names), ``generation`` and ``restart``. With no CONFIG it runs the embedded
+default (a small sweep that finishes in minutes on a laptop CPU).
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjxgait.cli.common import add_config_args, check_out_dir, load_params, run_main, setup_jax_env
+
+
+def _refine(cfg, ex, theta, quiet):
+    """Gradient refinement of ``theta`` on a shorter horizon; kept only if the exact
+    (full-duration) fitness improves. Returns (theta, info dict)."""
+    import jax.numpy as jnp
+
+    from mjxgait.scenario.experiment import build_experiment
+    from mjxgait.search.refine import refine
+
+    o = cfg["optimizer"]
+    short = copy.deepcopy(cfg)
+    short["duration_s"] = min(o["refine_duration_s"], cfg["duration_s"])
+    ex_s = build_experiment(short)
+
+    def smooth(th):
+        fit, _ = ex_s.score(ex_s.rollout(th[None]), smooth_temperature=0.02)
+        return jnp.nan_to_num(fit[0], nan=-1e3)
+
+    t0 = time.perf_counter()
+    rr = refine(smooth, theta, ex.spec, steps=o["refine_steps"], lr=o["refine_lr"],
+                clip_norm=o["refine_clip"], exact_fn=ex.fitness, progress=not quiet)
+    info = {"steps": o["refine_steps"], "horizon_s": short["duration_s"], "improved": bool(rr.improved),
+            "exact_before": float(rr.value0), "exact_after": float(rr.value),
+            "skipped_steps": int(np.sum(rr.skipped)),
+            "grad_norm_median": float(np.nanmedian(rr.grad_norms)) if len(rr.grad_norms) else None,
+            "wall_s": time.perf_counter() - t0}
+    return (np.asarray(rr.theta) if rr.improved else theta), info
+
+
+def _main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mjxgait.sweep", description=__doc__.split("\n\n")[1])
+    add_config_args(ap, config_required=False)
+    ap.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                    help="continue a killed run from DIR/checkpoint.npz (uses DIR/config.toml)")
+    ap.add_argument("--no-video", action="store_true", help="skip the best gait's video (slow on a CPU)")
+    ap.add_argument("--force", action="store_true", help="start a new run in a non-empty --out folder "
+                    "that holds no run (a folder with checkpoint.npz is never overwritten)")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar or progress lines")
+    ap.add_argument("--devices", type=int, default=None, metavar="N",
+                    help="shard each generation's population over N local devices (0 = all; "
+                         "overrides optimizer.devices; the population must be a multiple of N; "
+                         "a resume may change it). On CPU, virtual devices need XLA_FLAGS="
+                         "--xla_force_host_platform_device_count=N")
+    args = ap.parse_args(argv)
+    if args.devices is not None:
+        args.overrides = list(args.overrides) + [f"optimizer.devices={args.devices}"]
+    setup_jax_env()
+    from mjxgait.scenario.config import ConfigError, load_config, to_toml
+    from mjxgait.scenario.experiment import build_experiment
+    from mjxgait.search.optimize import CheckpointError, CMAConfig, read_checkpoint_meta
+    from mjxgait.core.runinfo import Progress
+
+    t0 = time.perf_counter()
+    say = Progress(args.quiet)
+    if args.resume is not None:
+        out = args.resume
+        if not (out / "config.toml").is_file() or not (out / "checkpoint.npz").is_file():
+            raise ConfigError(f"--resume {out}: no config.toml/checkpoint.npz there")
+        if args.config is not None:
+            raise ConfigError("--resume takes its config from the run folder; drop CONFIG")
+        cfg = load_config(out / "config.toml", args.overrides)
+        try:
+            saved = read_checkpoint_meta(out / "checkpoint.npz")
+        except CheckpointError as e:
+            raise ConfigError(str(e)) from None
+        check_out_dir(out, allow_nonempty=True)
+    else:
+        cfg = load_config(args.config, args.overrides)
+        out = args.out or Path("runs") / f"{cfg['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
+        if (out / "checkpoint.npz").exists():
+            raise ConfigError(f"{out} already holds a run; use --resume {out} or another --out")
+        check_out_dir(out, allow_nonempty=args.force, hint="use --force to start a run there, or another --out")
+    o = cfg["optimizer"]
+    if o["devices"] < 0:
+        raise ConfigError(f"optimizer.devices must be >= 0 (0 = all local devices), got {o['devices']}")
+    try:                              # devices is not in the resume fingerprint: may change
+        cma = CMAConfig(population=o["population"], generations=o["generations"], sigma_init=o["sigma_init"], bounds=o["bounds"],
+                        strategy=o["strategy"], restarts=o["restarts"], seed=cfg["seed"],
+                        chunk=cfg["sim"]["chunk"] or None, devices=o["devices"],
+                        max_wall_s=o["max_wall_s"] or None)
+        n_dev = len(cma.resolve_devices())
+        if n_dev > 1 and o["population"] % n_dev:
+            raise ValueError(f"population {o['population']} is not divisible by the {n_dev} devices "
+                             f"it is sharded over; choose a multiple of {n_dev} (or fewer devices)")
+    except ValueError as e:
+        raise ConfigError(f"optimizer.devices / optimizer.population: {e}") from None
+    if args.resume is not None and saved.get("config") != cma.fingerprint():
+        raise ConfigError(f"--resume {out}: the checkpoint was written with other optimizer settings "
+                          f"({saved.get('config')}); only generations, target, chunk and devices may change")
+    ex = build_experiment(cfg)
+    theta0 = None
+    if o["init"] == "shipped":
+        if not ex.shipped_params_path().is_file():
+            raise ConfigError(f"optimizer.init = 'shipped' but {ex.shipped_params_path()} does not exist")
+        theta0 = load_params(ex.spec, ex.shipped_params_path())
+    (out / "config.toml").write_text(to_toml(cfg))
+    try:
+        return _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0)
+    except KeyboardInterrupt as e:
+        if (out / "checkpoint.npz").is_file():
+            e.run_dir = out          # cli.run_main prints "continue with --resume <out>"
+        else:
+            say(f"interrupted before the first checkpoint: nothing to resume in {out}")
+        raise
+
+
+def _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0) -> int:
+    """Everything after the checks: search, refinement, the best gait's outputs."""
+    from mjxgait.scenario.config import ConfigError
+    from mjxgait.search.optimize import HISTORY_COLUMNS, CheckpointError, run_cmaes
+    from mjxgait.output.report import clean_json, evaluate_one, write_outputs
+    from mjxgait.core.runinfo import SWEEP_UNITS, code_version, provenance, r4
+    from mjxgait.output import plots
+
+    o = cfg["optimizer"]
+    if not args.quiet:
+        print(f"[mjxgait] {cfg['name']}: {cfg['controller']['arch']} controller, {ex.spec.n_free} free "
+              f"parameters, population {cma.population} x {cma.generations} generations"
+              f"{f' on {n_dev} devices' if n_dev > 1 else ''}, "
+              f"{cfg['duration_s']:g} s per rollout -> {out}", file=sys.stderr, flush=True)
+
+    def fitness_terms(theta):       # + failed mask and per-candidate terms (population.npz)
+        import jax.numpy as jnp
+        fit, terms = ex.robust_score(theta)       # = score(rollout) unless objective.robust_starts > 1
+        if "sim_s" not in terms:                  # simulated seconds per candidate (history.csv)
+            terms["sim_s"] = jnp.full(fit.shape, cfg["duration_s"] * len(ex.start_offsets()), jnp.float32)
+        return fit, terms.pop("failed") > 0, terms
+
+    try:
+        res = run_cmaes(fitness_terms, ex.spec, cma, out_dir=out, checkpoint_every=o["checkpoint_every"],
+                        resume=args.resume is not None, progress=not args.quiet, theta0=theta0)
+    except CheckpointError as e:
+        raise ConfigError(str(e)) from None
+    theta = np.asarray(res.best_theta)
+    refine_info = None
+    if o["refine_steps"] > 0 and np.all(np.isfinite(theta)):
+        say(f"gradient refinement of the best ({o['refine_steps']} steps)")
+        theta, refine_info = _refine(cfg, ex, theta, args.quiet)
+    say("evaluating the best parameters in full (-> best/)")
+    ev = evaluate_one(ex, theta, say=say)
+    best_params = ex.spec.save(out / "best_params.json", theta, fitness=ev["fitness"],
+                               config=cfg["name"], generations=res.generations)
+    if cfg["output"]["figures"] and len(res.history):
+        plots.score_history(res.history, list(HISTORY_COLUMNS), out / "score_history.png")
+    best = write_outputs(ex, ev, out / "best", figures=cfg["output"]["figures"],
+                         video=cfg["output"]["video"] and not args.no_video, say=say,
+                         extra=provenance(cfg))
+    sim_seconds = float(np.nansum(res.history[:, list(HISTORY_COLUMNS).index("sim_s")])) \
+        if len(res.history) else 0.0
+    summary = clean_json({
+        "config": cfg["name"], "best_score": ev["fitness"], "generations": res.generations,
+        "population": res.population, "restarts": res.restarts, "evaluations": res.evaluations,
+        "wall_s": time.perf_counter() - t0, "optimizer_wall_s": res.wall_s,
+        "sim_seconds": sim_seconds, "best_params": str(best_params.resolve()),
+        "n_free": ex.spec.n_free, "stop_reason": res.stop_reason, "refine": refine_info,
+        "best_terms": ev["terms"], "best_gait": {k: best[k] for k in (
+            "distance_m", "speed_m_s", "fell", "fall_time_s", "period_s", "xcorr", "xcorr_signals")},
+        "history": "history.csv", "best_dir": "best",
+        "seed": cfg["seed"], "code_version": code_version(), "units": SWEEP_UNITS,
+    })
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
+    if not args.quiet:
+        g = summary["best_gait"]
+        print(f"[mjxgait] best score {r4(summary['best_score'])} after {res.generations} generations "
+              f"({summary['wall_s']:.0f} s): distance {r4(g['distance_m'])} m, fell={g['fell']}, "
+              f"xcorr {r4(g['xcorr'])} -> {out / 'summary.json'}")
+    return 0
+
+
+def main(argv=None) -> int:
+    return run_main(_main, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

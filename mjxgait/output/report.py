@@ -1,0 +1,224 @@
+"""Evaluate ONE parameter set in full and write what a person looks at: ``summary.json``
+(SPEC contract of ``simulate``), ``trajectory.npz``, figures and a video.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxgait.analysis import gait
+from mjxgait.analysis import objectives
+from mjxgait.output import plots
+from mjxgait.output import plots_gait
+from mjxgait.scenario.experiment import Experiment
+from mjxgait.analysis.reference import load_default_reference
+from mjxgait.analysis.rhythm import constant_segments, dominant_frequency, eq51_frequency, segment_frequencies, upward_crossings
+from mjxgait.output.render import render_video
+from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
+
+
+def rg_signal(aux: dict) -> np.ndarray | None:
+    """Right-leg first CPG (the hip CPG in every architecture): flexor minus extensor
+    half-centre output (T,), or None without an RG."""
+    if "rg" not in aux:
+        return None
+    rg = np.asarray(aux["rg"])                           # (T, 2 legs, n_cpg, 2 [F, E])
+    return rg[:, 0, 0, 0] - rg[:, 0, 0, 1]
+
+
+def segment_summary(ex: Experiment, ev: dict, *, settle_s: float = 3.0) -> list[dict] | None:
+    """Per sigma_s segment of a run with a piecewise-constant sigma_s schedule (§5.1.2,
+    §5.2.2): t0, t1, sigma_s, Eq. 5.1 frequency (single-joint Eq. 2.7 RG only, else None),
+    RG frequency (upward crossings of right hip-CPG F - E, and its FFT peak), right hip
+    angle frequency (FFT), pelvis progress and mean speeds. Frequencies and the settled
+    speed use the segment after ``settle_s``. None without a sigma_s schedule."""
+    res = ev["res"]
+    aux, tr = res.aux, res.traj
+    if "sigma_s" not in aux or "rg" not in aux:
+        return None
+    t = np.asarray(tr.t, np.float64)
+    segs = constant_segments(t, np.asarray(aux["sigma_s"]))
+    if not segs:
+        return None
+    alive = np.asarray(tr.alive, bool)
+    eq27 = getattr(ex.ctrl, "rg_model", None) == "eq2.7"
+    rg = rg_signal(aux)
+    hip = np.asarray(tr.joint_angle)[:, 0]
+    f_rg = segment_frequencies(t, rg, segs, settle_s=settle_s, mask=alive)
+    f_rg_fft = segment_frequencies(t, rg, segs, settle_s=settle_s, method="fft", mask=alive)
+    f_hip = segment_frequencies(t, hip, segs, settle_s=settle_s, method="fft", mask=alive)
+    px, vx = np.asarray(tr.pelvis_pos)[:, 0], np.asarray(tr.pelvis_vel)[:, 0]
+    out = []
+    for k, (t0, t1, sig) in enumerate(segs):
+        seg = (t > t0) & (t <= t1 + 1e-9) & alive
+        settled = seg & (t > t0 + settle_s)
+        i = np.nonzero(seg)[0]
+        prog = float(px[i[-1]] - (px[i[0] - 1] if i[0] > 0 else px[0])) if len(i) else float("nan")
+        out.append(dict(
+            t0=t0, t1=t1, sigma_s=sig, f_eq51_hz=eq51_frequency(sig) if eq27 else None,
+            f_rg_hz=f_rg[k], f_rg_fft_hz=f_rg_fft[k], f_hip_hz=f_hip[k],
+            progress_m=prog,
+            mean_speed_m_s=float(np.mean(vx[seg])) if seg.any() else float("nan"),
+            mean_speed_settled_m_s=float(np.mean(vx[settled])) if settled.any() else float("nan"),
+            settle_s=settle_s))
+    return out
+
+
+def _f(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def cpg_frequency(ex: Experiment, aux: dict, theta_full: np.ndarray, skip: int) -> float:
+    """Rhythm frequency of the controller: first RG half-centre for spinal networks, the
+    burst period for the open-loop controller."""
+    if "rg" in aux:
+        rg = np.asarray(aux["rg"]).reshape(np.asarray(aux["rg"]).shape[0], -1)
+        return dominant_frequency(rg[:, 0], ex.sim_cfg.record_dt, skip)
+    if ex.cfg["controller"]["arch"] == "openloop":
+        return 1.0 / float(theta_full[0])
+    return float("nan")
+
+
+def evaluate_one(ex: Experiment, theta, say=None) -> dict:
+    """Roll out one free vector and compute everything reported. Returns numpy arrays.
+    ``say``: a :class:`mjxgait.core.runinfo.Progress` to report compiling / simulating / scoring."""
+    from mjxgait.core import runinfo
+    theta = jnp.asarray(theta, jnp.float32)[None]
+    say = say or runinfo.Progress(quiet=True)
+    fn = ex.evaluate_jit
+    if not say.quiet:           # compile apart from the run, to say where the time goes
+        fn = runinfo.compile_step(say, f"the {ex.cfg['controller']['arch']} rollout of {ex.cfg['name']} "
+                                  f"({ex.cfg['duration_s']:g} s)", fn, theta)
+    with say.step(f"simulating {ex.cfg['duration_s']:g} s"):
+        res, fit, terms = jax.block_until_ready(fn(theta))
+    say("scoring (gait events, cross-correlation with the reference)")
+    o = ex.cfg["objective"]
+    xr = objectives.xcorr_terms(res.traj, ex.reference, signals=ex.signals,
+                                periods=tuple(float(p) for p in ex.periods), n_shifts=o["n_shifts"],
+                                skip_s=o["skip_s"], dt=ex.sim_cfg.record_dt)
+    _, gp = gait.analyse_trajectory(res.traj, skip_s=o["skip_s"], dt=ex.sim_cfg.record_dt)
+    # robust gait measures (mjxgait issue 12): summary["gait"], period_s and cadence
+    gsum, gm = gait.summarise_gait(res.traj, load_default_reference(), skip_s=o["skip_s"],
+                                   dt=ex.sim_cfg.record_dt, with_measures=True,
+                                   leg_length=gait.leg_length_m(ex.gm.mj_model))
+    one = lambda tree: jax.tree_util.tree_map(lambda a: np.asarray(a[0]), tree)  # noqa: E731
+    return dict(res=one(res), fitness=float(fit[0]), terms={k: float(v[0]) for k, v in terms.items()},
+                xcorr=one(xr), gait=one(gp), theta_full=np.asarray(ex.expand(theta)[0]),
+                gait_summary=gsum, gait_measures=gm)
+
+
+def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
+                  video: bool = True, extra: dict | None = None, say=None) -> dict:
+    """Write summary.json, trajectory.npz, figures and video for an :func:`evaluate_one`
+    result; ``extra`` entries are added to the summary; ``say`` reports the steps."""
+    say = say or (lambda msg: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    res, m, xr, gp = ev["res"], ev["res"].metrics, ev["xcorr"], ev["gait"]
+    tr = res.traj
+    dur = float(m.duration_s)
+    skip = int(round(ex.cfg["objective"]["skip_s"] / ex.sim_cfg.record_dt))
+    summary = {
+        "config": ex.cfg["name"],
+        "distance_m": float(m.distance_m),
+        "speed_m_s": float(m.distance_m) / dur,
+        "fell": bool(m.fell),
+        "failed": bool(m.failed),
+        "fall_time_s": float(m.fall_time_s),
+        "duration_s": dur,
+        "period_s": _f(gp.period_s),
+        "stride_length_m": _f(gp.stride_length_m),
+        "cadence_steps_min": _f(gp.cadence_steps_min),
+        "double_support": _f(gp.double_support),
+        "step_asymmetry": _f(gp.step_asymmetry),
+        "n_strides": int(gp.n_strides),
+        "xcorr_period_s": float(xr.period),
+        "xcorr_phase_s": float(xr.phase),
+        "cpg_frequency_hz": _f(cpg_frequency(ex, res.aux, ev["theta_full"], skip)),
+        "xcorr": float(xr.similarity),
+        "xcorr_signals": {n: float(v) for n, v in zip(ex.signals, xr.per_signal)},
+        "fitness": _f(ev["fitness"]),
+        "terms": {k: _f(v) for k, v in ev["terms"].items()},
+        "work_pos_j": float(m.work_pos_j),
+    }
+    if "gait_summary" in ev:          # robust events replace the chatter-prone IC ones
+        g = ev["gait_summary"]
+        summary.update(gait=g, period_s=g["period_s"], cadence_steps_min=g["cadence_steps_min"],
+                       stride_length_m=g["stride_length_m"], double_support=g["double_support"],
+                       n_strides=g["n_strides"][0])
+    np.savez_compressed(
+        out / "trajectory.npz", t=tr.t, pelvis_x=tr.pelvis_pos[:, 0], pelvis_z=tr.pelvis_pos[:, 1],
+        pelvis_vx=tr.pelvis_vel[:, 0], pelvis_vz=tr.pelvis_vel[:, 1], trunk_angle=tr.trunk_angle,
+        joint_names=np.array(JOINT_NAMES), joint_angles=tr.joint_angle,
+        muscle_names=np.array(MUSCLE_NAMES), excitation=tr.excitation, activation=tr.activation,
+        muscle_force=tr.muscle_force, muscle_power=tr.muscle_power,
+        grf_heel=tr.grf_heel, grf_toe=tr.grf_toe, alive=tr.alive, qpos=res.qpos,
+        **{f"aux_{k}": np.asarray(v) for k, v in res.aux.items()})
+    segments = segment_summary(ex, ev)
+    if segments is not None:
+        summary["segments"] = segments
+        summary["segments_method"] = (
+            "segments = runs of constant recorded sigma_s; f_rg_hz: upward median crossings "
+            "(hysteresis 0.3 sd) of the right hip-CPG RG flexor minus extensor output, "
+            "f_rg_fft_hz / f_hip_hz: Hann-windowed FFT peak of the same RG signal / the right "
+            "hip angle, all after settle_s; f_eq51_hz = sqrt((sigma_s - 3.5) / 198.5) (Eq. 5.1, "
+            "single-joint Eq. 2.7 RG only); progress_m: pelvis x gained in the segment; "
+            "mean_speed*_m_s: mean pelvis vx over the segment / after settle_s")
+    figs = {}
+    if figures:
+        say(f"figures -> {out}")
+        t = tr.t
+        figs["joint_angles"] = plots.joint_angles(t, tr.joint_angle, tr.alive, ex.reference,
+                                                  float(xr.period), float(xr.phase), out / "joint_angles.png")
+        figs["ground_forces"] = plots.ground_forces(t, tr.grf_heel, tr.grf_toe, out / "ground_forces.png")
+        figs["pelvis"] = plots.pelvis(t, tr.pelvis_pos, tr.pelvis_vel, out / "pelvis.png",
+                                      segments=segments)
+        if "gait_measures" in ev:
+            figs.update(plots_gait.gait_figures(tr, ev["gait_measures"], load_default_reference(), out,
+                                                skip_s=ex.cfg["objective"]["skip_s"]))
+        figs["muscles"] = plots.muscles(t, tr.excitation, tr.activation, out / "muscles.png")
+        p = plots.controller_signals(t, res.aux, out / "controller_signals.png",
+                                     getattr(ex.ctrl, "cpg_names", None))
+        if p is not None:
+            figs["controller_signals"] = p
+        rg = rg_signal(res.aux)
+        if rg is not None:
+            rgr = np.asarray(res.aux["rg"])[:, 0, 0]
+            ja = np.asarray(tr.joint_angle)[:, 0]
+            marks = [s["t0"] for s in segments[1:]] if segments else []
+            figs["phase_diagrams"] = plots.phase_diagrams(
+                t, ja, np.gradient(ja, ex.sim_cfg.record_dt), rgr[:, 0], rgr[:, 1], tr.alive,
+                out / "phase_diagrams.png", marks=marks,
+                cpg_name=(getattr(ex.ctrl, "cpg_names", None) or ("hip",))[0])
+        if segments:
+            tc = upward_crossings(rg, ex.sim_cfg.record_dt, t0=float(t[0]))
+            figs["segment_frequencies"] = plots.segment_frequencies(
+                t, np.asarray(res.aux["sigma_s"]), tc, segments, out / "segment_frequencies.png")
+    summary["figures"] = {k: str(Path(v).name) for k, v in figs.items()}
+    if video:
+        say("video (rendering every frame on the CPU; --no-video skips it) ...")
+        err = render_video(ex.gm.mj_model, res.qpos, ex.sim_cfg.record_dt, out / "video.mp4",
+                           fps=ex.cfg["output"]["video_fps"])
+        summary["video"] = None if err else "video.mp4"
+        if err:
+            summary["video_error"] = err
+    summary = clean_json({**summary, **(extra or {})})
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
+    return summary
+
+
+def clean_json(x):
+    """Recursively replace non-finite floats by None (strict JSON)."""
+    if isinstance(x, dict):
+        return {k: clean_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [clean_json(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

@@ -1,0 +1,1 @@
+"""Scenarios: TOML configs (strict validation, overrides) and their assembly into an Experiment."""

@@ -1,0 +1,297 @@
+"""Declarative sweep/simulation configs: TOML files in ``sweeps/`` over the embedded
+defaults, ``--set key=value`` overrides, strict validation.
+
+Every key that may appear is in :data:`DEFAULTS`; an unknown key, a wrong type or a bad
+value raises :class:`ConfigError` with the offending dotted key (and a suggestion for a
+misspelling). Tables listed in :data:`OPEN_TABLES` take arbitrary keys (e.g. MLR
+schedules and objective weights); their consumers validate them.
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import functools
+import math
+import tomllib
+import warnings
+from pathlib import Path
+from typing import Any
+
+from mjxgait.core.errors import ConfigError, ConfigWarning  # noqa: F401  (re-exported)
+from mjxgait.core.resources import sweeps_dir
+
+SWEEPS_DIR = sweeps_dir()       # the package's copy in a wheel, else the repository's sweeps/
+
+
+# The embedded default: a small sweep that finishes in minutes on a 2-core CPU.
+# `sweeps/default.toml` holds the same values (a test keeps them equal).
+DEFAULTS: dict[str, Any] = {
+    "name": "default",
+    "seed": 0,
+    "duration_s": 2.0,
+    "model": "gait2d",
+    "sim": {
+        "control_dt": 0.005,
+        "record_dt": 0.01,
+        "timestep": 0.0,            # 0 = the model's own
+        "iterations": 0,            # 0 = the model's own solver iterations
+        "ls_iterations": 0,
+        "fall_height": 0.55,
+        "max_trunk_lean": 1.0,
+        "init_speed": 0.0,
+        "init_pose": "stand",       # "stand" | "walk" (mid-stride, right heel strike; sim.py)
+        "chunk": 0,                 # candidates per device chunk, 0 = whole population
+        "unroll": 1,                # unroll factor of the physics sub-step loop (speed only)
+    },
+    "harness": {
+        "enabled": True,
+        "k": 5000.0,
+        "rest_length": 0.7,
+        "anchor_height": 0.0,       # 0 = model default
+        "damping": 0.0,             # 0 = model default
+    },
+    "controller": {
+        "arch": "openloop",
+        "fixed": [],                # parameter names held at their defaults
+        "free": [],                 # parameter names freed (overrides `fixed` / spec)
+        "options": {},              # architecture-specific options (open table)
+    },
+    "mlr": {
+        "sigma_s": 0.0,             # > 0: one constant sigma_s for every CPG (replaces schedule)
+        "schedules": {},            # open table: signal -> [[t, value], ...]
+    },
+    "objective": {
+        "weights": {"xcorr": 1.0, "distance": 0.05},   # open table, see mjxgait.analysis.objectives
+        "signals": "joints",        # "joints" | "joints+emg" | "joints+grf" | "joints+emg+grf"
+        "period_min": 0.8,
+        "period_max": 2.0,
+        "n_periods": 25,
+        "n_shifts": 40,
+        "skip_s": 0.5,
+        "target_speed": 1.3,
+        "target_foot_load": 0.8,    # [BW] mean vertical GRF target (0.8 with harness, 1.0 without)
+        "speed_band": [1.1, 1.4],   # [m/s] speed_band term: no cost inside [lo, hi]
+        "grf_threshold": 1.5,       # [BW] grf_excess term: per-foot vGRF above this is penalised
+        "trunk_target": 0.0,        # [rad] trunk term: RMS lean about this target
+        "robust_starts": 1,         # > 1: score each candidate from this many perturbed starts
+        "robust_speed": 0.05,       # half-range of their initial forward-speed offsets [m/s]
+        "robust_reduce": "min",     # "min" | "mean" over the starts (optimiser fitness only)
+    },
+    "optimizer": {
+        "strategy": "cma",          # "cma" | "sep_cma"
+        "population": 16,
+        "generations": 6,
+        "sigma_init": 0.15,         # initial step, fraction of each parameter range
+        "bounds": "reflect",        # "reflect" | "sigmoid" (mjxgait.search.optimize)
+        "restarts": 0,
+        "devices": 1,               # shard the population over N local devices; 0 = all
+        "checkpoint_every": 1,
+        "init": "defaults",         # initial mean: "defaults" | "shipped" (sweeps/params/<name>.json)
+        "refine_steps": 0,
+        "refine_lr": 0.02,
+        "refine_clip": 1.0,
+        "refine_duration_s": 1.0,
+        "max_wall_s": 0.0,          # > 0: end the search (normally) after this many seconds of this run
+        "fidelity": {               # multi-fidelity evaluation (mjxgait.search.fidelity); off when empty
+            "stages_s": [],         # stage end times [s] before the full duration, increasing
+            "keep": [],             # fraction of the population continuing after each stage
+        },
+    },
+    "output": {
+        "figures": True,
+        "video": True,
+        "video_fps": 30,
+    },
+}
+
+OPEN_TABLES = {"controller.options", "mlr.schedules", "objective.weights"}
+CHOICES = {
+    "controller.arch": ("openloop", "single_joint", "joint6", "muscle8", "phase4", "reflex",
+                        "reflex_gait", "muscle8_reflex"),
+    "objective.signals": ("joints", "joints+emg", "joints+grf", "joints+emg+grf"),
+    "optimizer.strategy": ("cma", "sep_cma"),
+    "optimizer.bounds": ("reflect", "sigmoid"),
+    "optimizer.init": ("defaults", "shipped"),
+    "objective.robust_reduce": ("min", "mean"),
+    "sim.init_pose": ("stand", "walk"),
+}
+POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "sim.unroll", "objective.robust_starts",
+            "optimizer.population",
+            "optimizer.sigma_init", "objective.n_periods", "objective.n_shifts"}
+# Sane / physical ranges [lo, hi] (inclusive, None = unbounded), checked when a value is read
+# so that an absurd value fails at once, before any compile: e.g. duration_s <= 1 h of
+# simulated time (the record buffers hold duration_s / record_dt samples per candidate).
+RANGES = {
+    "duration_s": (0.0, 3600.0), "seed": (0, 2**31 - 1),
+    "sim.control_dt": (0.0, 0.1), "sim.record_dt": (0.0, 1.0), "sim.timestep": (0.0, 0.01),
+    "sim.iterations": (0, 1000), "sim.ls_iterations": (0, 1000), "sim.fall_height": (0.0, 2.0),
+    "sim.max_trunk_lean": (0.0, math.pi), "sim.init_speed": (-5.0, 5.0), "sim.chunk": (0, None),
+    "sim.unroll": (1, 1000),
+    "harness.k": (0.0, 1e6), "harness.rest_length": (0.0, 3.0), "harness.anchor_height": (0.0, 5.0),
+    "harness.damping": (0.0, 1e5),
+    "objective.period_min": (0.0, 10.0), "objective.period_max": (0.0, 10.0),
+    "objective.n_periods": (1, 1000), "objective.n_shifts": (1, 1000), "objective.skip_s": (0.0, 3600.0),
+    "objective.target_speed": (0.0, 10.0), "objective.robust_starts": (1, 1000),
+    "objective.robust_speed": (0.0, 5.0),
+    "optimizer.population": (1, 10**7), "optimizer.generations": (0, 10**6),
+    "optimizer.sigma_init": (0.0, 10.0), "optimizer.restarts": (0, 1000),
+    "optimizer.checkpoint_every": (0, None), "optimizer.refine_steps": (0, 10**6),
+    "optimizer.refine_lr": (0.0, 10.0), "optimizer.refine_clip": (0.0, None),
+    "optimizer.refine_duration_s": (0.0, 3600.0), "output.video_fps": (1, 240),
+}
+
+
+def _walk(defaults: dict, given: dict, prefix: str, out: dict) -> None:
+    for key, val in given.items():
+        dotted = f"{prefix}{key}"
+        if key not in defaults:
+            close = difflib.get_close_matches(key, list(defaults), n=1)
+            hint = f" (did you mean {prefix + close[0]!r}?)" if close else ""
+            raise ConfigError(f"unknown config key {dotted!r}{hint}")
+        ref = defaults[key]
+        if isinstance(ref, dict) and dotted not in OPEN_TABLES:
+            if not isinstance(val, dict):
+                raise ConfigError(f"config key {dotted!r} must be a table")
+            _walk(ref, val, dotted + ".", out[key])
+        else:
+            out[key] = _coerce(dotted, ref, val)
+
+
+def _coerce(dotted: str, ref: Any, val: Any) -> Any:
+    if isinstance(ref, bool):
+        if not isinstance(val, bool):
+            raise ConfigError(f"config key {dotted!r} must be true/false, got {val!r}")
+    elif isinstance(ref, int):
+        if isinstance(val, bool) or not isinstance(val, int):
+            raise ConfigError(f"config key {dotted!r} must be an integer, got {val!r}")
+    elif isinstance(ref, float):
+        if isinstance(val, bool) or not isinstance(val, (int, float)):
+            raise ConfigError(f"config key {dotted!r} must be a number, got {val!r}")
+        val = float(val)
+        if not math.isfinite(val):
+            raise ConfigError(f"config key {dotted!r} must be finite, got {val!r}")
+    elif isinstance(ref, str):
+        if not isinstance(val, str):
+            raise ConfigError(f"config key {dotted!r} must be a string, got {val!r}")
+    elif isinstance(ref, list):
+        if not isinstance(val, list):
+            raise ConfigError(f"config key {dotted!r} must be a list, got {val!r}")
+    elif isinstance(ref, dict):
+        if not isinstance(val, dict):
+            raise ConfigError(f"config key {dotted!r} must be a table, got {val!r}")
+    if dotted in CHOICES and val not in CHOICES[dotted]:
+        raise ConfigError(f"config key {dotted!r} must be one of {CHOICES[dotted]}, got {val!r}")
+    if dotted in POSITIVE and not val > 0:
+        raise ConfigError(f"config key {dotted!r} must be > 0, got {val!r}")
+    lo, hi = RANGES.get(dotted, (None, None))
+    if (lo is not None and val < lo) or (hi is not None and val > hi):
+        raise ConfigError(f"config key {dotted!r} must be in [{lo}, {'inf' if hi is None else hi}], got {val!r}")
+    return val
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``"a.b=1.5"`` -> (["a", "b"], 1.5). Values are TOML literals; bare words are strings."""
+    if "=" not in text:
+        raise ConfigError(f"--set expects key=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    if not key:
+        raise ConfigError(f"--set expects key=value, got {text!r}")
+    try:
+        val = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        val = raw
+    return key.split("."), val
+
+
+def resolve_config_path(name_or_path: str | Path) -> Path:
+    """A path, or a config name in ``sweeps/`` (``muscle8_walk`` -> sweeps/muscle8_walk.toml)."""
+    p = Path(name_or_path)
+    cands = [p, SWEEPS_DIR / p, SWEEPS_DIR / f"{p}.toml"]
+    for c in cands:
+        if c.is_file():
+            return c
+    raise ConfigError(f"config not found: {name_or_path} (looked in {', '.join(map(str, cands))})")
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple = ()) -> dict:
+    """Defaults <- TOML file (optional) <- ``key=value`` overrides, validated."""
+    cfg = copy.deepcopy(DEFAULTS)
+    if path is not None:
+        p = resolve_config_path(path)
+        try:
+            given = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{p}: invalid TOML: {e}") from None
+        try:
+            _walk(DEFAULTS, given, "", cfg)
+        except ConfigError as e:
+            raise ConfigError(f"{p}: {e}") from None
+        if "name" not in given:
+            cfg["name"] = p.stem
+    for text in overrides:
+        keys, val = parse_override(text)
+        n = next((k for k in range(1, len(keys)) if ".".join(keys[:k]) in OPEN_TABLES), None)
+        if n is not None:           # a key inside an open table: merge, keep the table's other keys
+            table = copy.deepcopy(functools.reduce(lambda d, k: d[k], keys[:n], cfg))
+            cur = table
+            for k in keys[n:-1]:
+                if not isinstance(cur.get(k), dict):
+                    cur[k] = {}
+                cur = cur[k]
+            cur[keys[-1]] = val
+            keys, val = keys[:n], table
+        nested: dict = {}
+        cur = nested
+        for k in keys[:-1]:
+            cur = cur.setdefault(k, {})
+        cur[keys[-1]] = val
+        try:
+            _walk(DEFAULTS, nested, "", cfg)
+        except ConfigError as e:
+            raise ConfigError(f"--set {text}: {e}") from None
+    _check_skip(cfg)
+    for k, v in cfg["objective"]["weights"].items():      # open table, but every value a weight
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(f"objective.weights.{k} must be a finite number, got {v!r}")
+    return cfg
+
+
+def _check_skip(cfg: dict) -> None:
+    """The scored window (after ``objective.skip_s``) must keep at least a quarter of the
+    run (``muscle8_walk``'s 2-s skip leaves nothing of a 2-s run): a larger skip is clamped
+    to a quarter of ``duration_s``, with a :class:`ConfigWarning`."""
+    o, dur = cfg["objective"], cfg["duration_s"]
+    if o["skip_s"] > 0.75 * dur:
+        new = 0.25 * dur
+        warnings.warn(f"objective.skip_s = {o['skip_s']} s leaves less than a quarter of the "
+                      f"{dur}-s run to score; using skip_s = {new} s", ConfigWarning, stacklevel=3)
+        o["skip_s"] = new
+
+
+def to_toml(cfg: dict) -> str:
+    """Serialise a resolved config (for the run folder)."""
+    def fmt(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if isinstance(v, float):
+            return repr(v)
+        if isinstance(v, list):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{" + ", ".join(f'"{k}" = {fmt(x)}' for k, x in v.items()) + "}"
+        return str(v)
+
+    lines, tables = [], []
+    for k, v in cfg.items():
+        if isinstance(v, dict):
+            tables.append((k, v))
+        else:
+            lines.append(f"{k} = {fmt(v)}")
+    for k, v in tables:
+        lines.append(f"\n[{k}]")
+        for kk, vv in v.items():
+            lines.append(f'"{kk}" = {fmt(vv)}' if "." in kk else f"{kk} = {fmt(vv)}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,1 @@
+"""Parameter search: CMA-ES (bounds, generation, checkpoint, driver), gradient refinement, multi-fidelity stages, device sharding."""

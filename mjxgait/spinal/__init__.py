@@ -1,0 +1,1 @@
+"""The spinal network: neurons, CPGs, MLR drive, reflexes, open-loop and hybrid controllers, and the controller protocol and registry."""

@@ -1,0 +1,125 @@
+"""CPG network + reflex controller, merged per muscle (thesis §5.4 / §5.5).
+
+The thesis walks its phase-targeted network without the harness by adding the reflex
+balance controller and merging the two excitations muscle by muscle:
+
+    u = max(u_CPG, sens_sens * u_reflex)          (thesis §5.4, Fig. 5.26; §5.5)
+
+where ``sens_sens`` is the MLR's sensory-sensitivity signal (:mod:`mjxgait.spinal.mlr`).
+:class:`HybridController` applies that rule to any CPG controller of
+:mod:`mjxgait.spinal.network` built without its own reflexes and any reflex controller with the
+controller interface (``spec``, ``dt``, ``init(p)``, ``step(p, state, sensors, t) ->
+(state, u (18,), aux)``), e.g. :class:`mjxgait.spinal.reflex.ReflexController` or the gait reflex
+controller. Its parameter vector is the CPG spec followed by the reflex spec (names
+``reflex.*``); each part reads its entries by name (index arrays built once from the
+names), so reordering the specs changes nothing.
+
+State: ``{"cpg": cpg state, "reflex": reflex state}``. aux: the CPG's aux plus
+``u_reflex`` (18,) and the reflex aux under ``reflex.<key>``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from mjxgait.core.params import ParamSpec
+
+MERGES = ("max", "sum")
+GATES = ("none", "stance")
+
+
+@dataclass(frozen=True)
+class HybridController:
+    """cpg: a :class:`mjxgait.spinal.network.SpinalController` (no reflex of its own); reflex: a
+    reflex controller whose spec names start with ``reflex.``; merge: "max" (thesis) or
+    "sum" (u = clip(u_CPG + sens_sens u_reflex, 0, 1), an option for comparison); gate:
+    "none" or "stance" (each leg's reflex excitation times that leg's stance signal
+    ``aux["stance"]`` (2,) of the reflex controller: the reflexes support the stance leg and
+    balance the trunk, the CPGs alone drive swing)."""
+
+    cpg: Any
+    reflex: Any
+    merge: str = "max"
+    gate: str = "none"
+    spec: ParamSpec = field(init=False, compare=False)
+    _idx: tuple = field(init=False, compare=False, repr=False)
+
+    def __post_init__(self):
+        if self.merge not in MERGES:
+            raise ValueError(f"merge must be one of {MERGES}, got {self.merge!r}")
+        if self.gate not in GATES:
+            raise ValueError(f"gate must be one of {GATES}, got {self.gate!r}")
+        if getattr(self.cpg, "reflex_prefix", None):
+            raise ValueError("the CPG controller of a hybrid must be built with reflex=False")
+        if abs(self.cpg.dt - self.reflex.dt) > 1e-12:
+            raise ValueError(f"control ticks differ: cpg {self.cpg.dt} s, reflex {self.reflex.dt} s")
+        bad = [n for n in self.reflex.spec.names if not n.startswith("reflex.")]
+        if bad:
+            raise ValueError(f"reflex parameter names must start with 'reflex.': {bad[:3]}")
+        spec = self.cpg.spec + self.reflex.spec
+        idx = tuple(np.asarray([spec.index(n) for n in part.spec.names], np.int32)
+                    for part in (self.cpg, self.reflex))
+        object.__setattr__(self, "spec", spec)
+        object.__setattr__(self, "_idx", idx)
+
+    # descriptive hooks of the CPG part (reports)
+    @property
+    def dt(self) -> float:
+        return self.cpg.dt
+
+    @property
+    def arch(self) -> str:
+        return self.cpg.arch
+
+    @property
+    def cpg_names(self) -> tuple[str, ...]:
+        return self.cpg.cpg_names
+
+    @property
+    def rg_model(self) -> str:
+        return self.cpg.rg_model
+
+    @property
+    def mlr(self):
+        return self.cpg.mlr
+
+    def parts(self, p):
+        """(CPG vector, reflex vector) of a full hybrid vector ``p`` (n_all,)."""
+        return p[self._idx[0]], p[self._idx[1]]
+
+    def init(self, p):
+        pc, pr = self.parts(p)
+        return {"cpg": self.cpg.init(pc), "reflex": self.reflex.init(pr)}
+
+    def step(self, p, state, sensors, t):
+        pc, pr = self.parts(p)
+        cs, u_cpg, aux = self.cpg.step(pc, state["cpg"], sensors, t)
+        rs, u_ref, raux = self.reflex.step(pr, state["reflex"], sensors, t)
+        if self.gate == "stance":
+            n = u_ref.shape[-1] // 2
+            u_ref = u_ref * jnp.repeat(raux["stance"], n)
+        s = jnp.asarray(self.cpg.mlr(t).sens_sens, jnp.float32)
+        if self.merge == "max":
+            u = jnp.maximum(u_cpg, s * u_ref)                              # §5.4
+        else:
+            u = jnp.clip(u_cpg + s * u_ref, 0.0, 1.0)
+        aux = dict(aux, u_reflex=u_ref, **{f"reflex.{k}": v for k, v in raux.items()})
+        return {"cpg": cs, "reflex": rs}, u, aux
+
+
+def make_muscle8_reflex(opts: dict, dt: float, mlr, sigma_s=None, gm=None) -> HybridController:
+    """``controller.arch = "muscle8_reflex"``: the thesis 8-CPG network (§5.3) plus the gait
+    reflex controller (:mod:`mjxgait.spinal.reflex_gait`, parameters ``reflex.*``). Options:
+    ``variant`` ("gh2010" | "sg2015"), ``gate`` (default "stance"), ``merge`` (default
+    "max", §5.4), ``delays`` (bool); the rest go to :func:`mjxgait.spinal.network.make_controller`."""
+    from mjxgait.spinal.network import make_controller
+    from mjxgait.spinal.reflex_gait import make_from_options
+    opts = dict(opts)
+    gate, merge = opts.pop("gate", "stance"), opts.pop("merge", "max")
+    ropts = {k: opts.pop(k) for k in ("variant", "delays") if k in opts}
+    rc = make_from_options(ropts, dt, gm)            # parameters named reflex.*
+    cpg = make_controller("muscle8", dt=dt, mlr=mlr, sigma_s=sigma_s, reflex=False, **opts)
+    return HybridController(cpg, rc, merge=merge, gate=gate)

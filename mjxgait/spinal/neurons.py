@@ -1,0 +1,230 @@
+"""Neuron models of the spinal network (thesis §2.3): rhythm-generator (RG) half-centre
+pairs, sigmoid sensory (SN), pattern-formation (PF) and motoneurons (MN).
+
+All functions are pure JAX, float32, jit/vmap safe and broadcast over leading axes, so one
+call integrates every CPG of a network at once. Half-centre axis convention: the last axis
+of every RG array has size 2, index 0 = flexor (F), 1 = extensor (E).
+
+Rhythm generators
+-----------------
+* :func:`rg_vdp_deriv` — Eq. 2.7: Van der Pol form of the Rowat–Selverston neuron (Eq. 2.4)
+  with Hebbian learning of sigma_s, linear inhibition ``-W_o V_other``; output is V.
+* :func:`rg_deriv` — Eq. 2.8: adds amplitude learning of A_f, adaptation of epsilon,
+  sigmoid-gated inhibition W_i between half-centres and contralateral W_c inhibition of
+  flexor half-centres only; output is y.
+
+State (:class:`RGState`, every field (..., 2)): V, y, dsig (the Hebbian offset of sigma_s:
+sigma_s = sigma_s_MLR(t) + dsig, so an MLR schedule sets sigma_s directly, as in §5.1/§5.2,
+while the learning rule adds to it), A_f, eps.
+
+Integrator: classical RK4 at the control tick (:func:`rk4`). With the single-joint
+constants (below) RK4 at dt = 5 and 10 ms gives the same frequency as RK4 at 1 ms to
+< 0.01 % for sigma_s in [21, 200]; explicit and semi-implicit Euler shift it by 0.2 % at
+5 ms and 0.4-0.5 % at 10 ms. With the stiff sigma_f = 30 (the value printed in §5.1,
+|lambda dt| ~ 0.3 << 2.8 at 5 ms) RK4 is equally exact. RK4 costs 4 derivative calls of
+~30 flops per half-centre, which is negligible next to the MJX step.
+
+Frequency law (§5.1, Eq. 5.1 sigma_s = 198.5 f^2 + 3.5, stated for [0.1; 2] Hz). §5.1 says
+Eq. 2.7 with eps 0.1, tau_m 0.5, tau_s 10, A_f 1, sigma_f 30, W_o 0.1; with that sigma_f/W_o
+Eq. 2.7 as printed runs 6.4 % slow at sigma_s = 21 (fit 197.3 f^2 + 5.75), does not
+oscillate below sigma_s ~ 9 (0.14 Hz); no integrator, frequency measure (zero crossings
+of V or y, FFT) or run length fixes it, and only couplings other than the printed
+``-W_o V_other`` in dV (excitatory +W_o, or W_o inserted in the Eq. 2.4 form) get within 5 %.
+The Eq. 2.7 constants printed in §2.3.2 (sigma_f 3, W_o 0.2; tau_m, tau_s, A_f as in §5.1)
+reproduce Eq. 5.1: measured (RK4 5 ms, 40 s) sigma_s 21/30/50/75/100/150/200 ->
+-0.07/+0.01/+0.10/+0.16/+0.19/+0.22/+0.23 % from Eq. 5.1, fit 197.4 f^2 + 3.6 over
+0.1-2 Hz (within 0.3 % for sigma_s 10-800, 0.7 % at 8, 3.3 % at 6 = 0.11 Hz), oscillating
+down to 0.095 Hz (sigma_s = 5); among W_o in 0..0.3 at sigma_f 3 the printed 0.2 is the
+best match. We therefore read Eq. 5.1 as measured with those, and the single-joint
+architecture uses sigma_f 3, W_o 0.2 (:mod:`mjxgait.spinal.network`). The slope 198.5 ~
+4 pi^2 tau_m tau_s (= 197.4): for |sigma_f V / A_f| >> 1 the neuron is a damped linear
+oscillator of stiffness (1 + sigma_s) / (tau_m tau_s).
+
+Coupling terms of Eq. 2.8 (ambiguity resolved). As printed, the inhibition of a half-centre
+is ``-W_i y_self / (1 + exp(-rho_i y_other))``: it rescales the neuron's own velocity and,
+with rho = 0.1, is phase-neutral — measured: two half-centres (or two legs) started 90 deg
+apart stay near 90 deg for 120 s, so nothing pulls the pair into anti-phase once sensory
+input or noise shifts it; worse, W_c slows only the flexor, so with W_c > 0 a pair started
+in exact anti-phase drifts (corr(y_F, y_E) = -0.42 after 15 s, §2.3.2 constants). We
+therefore default to ``coupling="gated_v"``:
+``-W_i V_other * 2 / (1 + exp(-rho_i y_other))`` (and the same with W_c, rho_c and the
+contralateral flexor for W_c), which keeps the sigmoid gate of Eq. 2.8 and reduces to
+Eq. 2.7's ``-W_o V_other`` for rho -> 0. Measured with the §2.3.2 constants: half-centres
+settle at corr(y_F, y_E) < -0.9 and the two legs' flexors at corr < -0.95 (measured
+-0.98) within 60 s from 90 deg or near in-phase starts. ``coupling="literal"`` keeps the printed form.
+
+NaN guards: square roots take ``max(eps, .)``, ``|r| = sqrt(V^2 + y^2 + eps)``,
+``A_f >= A_F_MIN`` in every division and after every step; eps is clipped to [0, 10]
+(the eps rule of Eq. 2.8 has an unstable fixed point at -1/|i_inj| and diverges in finite
+time below it), the Hebbian offset to +-500; slopes alpha >= 1e-3.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+ALPHA0 = 6.0          # Eq. 2.9 substitution theta = alpha0 / alpha + theta0 (§2.3.3.1)
+A_F_MIN = 0.1         # floor of the learned amplitude A_f (division and stiffness guard)
+EPS_MAX = 10.0        # epsilon (i_inj gain) is kept in [0, EPS_MAX]
+DSIG_MAX = 500.0      # |Hebbian offset of sigma_s| bound
+_EPS = 1e-6
+
+
+class RGState(NamedTuple):
+    """Half-centre pair state; every field (..., 2) with [..., 0] = flexor, [..., 1] = extensor."""
+
+    V: jax.Array       # membrane potential
+    y: jax.Array       # slow current (= dV/dt of the uncoupled neuron); output of Eq. 2.8
+    dsig: jax.Array    # Hebbian offset of sigma_s (Eq. 2.7/2.8, third line)
+    A_f: jax.Array     # amplitude parameter, learned in Eq. 2.8 (fixed in Eq. 2.7)
+    eps: jax.Array     # i_inj gain, adapted in Eq. 2.8 (fixed in Eq. 2.7)
+
+
+class RGParams(NamedTuple):
+    """RG constants; each a scalar or an array broadcastable to (...,) (one per CPG).
+
+    Eq. 2.7 uses tau_m, tau_s, sigma_f, W_o; Eq. 2.8 uses the rest (W_o ignored).
+    """
+
+    tau_m: jax.Array
+    tau_s: jax.Array
+    sigma_f: jax.Array
+    W_o: jax.Array = 0.0       # Eq. 2.7 linear inhibition between half-centres
+    W_i: jax.Array = 0.0       # Eq. 2.8 sigmoid-gated inhibition between half-centres
+    W_c: jax.Array = 0.0       # Eq. 2.8 contralateral inhibition (flexor only)
+    rho_i: jax.Array = 0.1
+    rho_c: jax.Array = 0.1
+    mu: jax.Array = 0.0        # amplitude learning step
+    nu: jax.Array = 20.0       # amplitude learning scale
+    lam: jax.Array = 0.0       # epsilon adaptation step
+    xi: jax.Array = 1.0        # epsilon adaptation tanh gain
+
+
+_SIGN = np.array([1.0, -1.0], np.float32)    # +i_inj to F, -i_inj to E (Eq. 2.7 note); numpy: no backend init at import
+
+
+def _slow_current(V, y, A_f, sigma_s, p: RGParams):
+    """dy/dt shared by Eq. 2.7 and 2.8 (second line): Van der Pol form of Eq. 2.4."""
+    A = jnp.maximum(A_f, A_F_MIN)
+    tm, ts, sf = p.tau_m[..., None], p.tau_s[..., None], p.sigma_f[..., None]
+    th = jnp.tanh(sf * V / A)
+    return (y / tm * (sf - tm / ts - 1.0 - sf * th ** 2)
+            - (1.0 + sigma_s) / (ts * tm) * V + A / (ts * tm) * th)
+
+
+def _bcast(p: RGParams, shape) -> RGParams:
+    return RGParams(*(jnp.broadcast_to(jnp.asarray(v, jnp.float32), shape) for v in p))
+
+
+def rg_vdp_deriv(s: RGState, p: RGParams, sigma_s, i_inj, learn: bool = True) -> RGState:
+    """Eq. 2.7 time derivative. ``sigma_s``: (...,) MLR value; ``i_inj``: (...,) injected
+    current (the flexor gets +i_inj, the extensor -i_inj). Output neuron value: V."""
+    p = _bcast(p, s.V.shape[:-1])
+    sig = sigma_s[..., None] + s.dsig
+    inj = s.eps * _SIGN * i_inj[..., None]                         # +-eps*i_inj
+    V_other = s.V[..., ::-1]
+    dV = s.y + inj - p.W_o[..., None] * V_other
+    dy = _slow_current(s.V, s.y, s.A_f, sig, p)
+    tmts = (p.tau_m * p.tau_s)[..., None]
+    r = jnp.sqrt(s.V ** 2 + s.y ** 2 + _EPS)
+    dsig = 2.0 * inj * jnp.sqrt(jnp.maximum(tmts * (1.0 + sig), _EPS)) * s.y / r
+    z = jnp.zeros_like(s.V)
+    return RGState(dV, dy, dsig if learn else z, z, z)
+
+
+def rg_deriv(s: RGState, p: RGParams, sigma_s, i_inj, y_contra, V_contra=None, learn: bool = True,
+             coupling: str = "gated_v") -> RGState:
+    """Eq. 2.8 time derivative (both half-centres; the extensor follows Eq. 2.7's signs).
+
+    Args:
+      s: state, fields (..., 2).
+      p: constants broadcastable to (...,).
+      sigma_s: (...,) MLR sigma_s (Hebbian offset s.dsig is added).
+      i_inj: (...,) injected current; flexor +i_inj, extensor -i_inj.
+      y_contra: (...,) output y of the contralateral *flexor* half-centre (W_c term, flexor
+        only; pass zeros with W_c = 0 where there is no contralateral partner).
+      V_contra: (...,) potential V of the contralateral flexor (used by "gated_v").
+      learn: static; False freezes sigma_s, A_f and eps (constant-parameter runs).
+      coupling: static; "gated_v" (default) or "literal" (see module docstring).
+    Output neuron value: y.
+    """
+    p = _bcast(p, s.V.shape[:-1])
+    V_contra = jnp.zeros_like(y_contra) if V_contra is None else V_contra
+    sig = sigma_s[..., None] + s.dsig
+    i_hc = _SIGN * i_inj[..., None]                                # i_injF, i_injE
+    inj = s.eps * i_hc
+    y_other = s.y[..., ::-1]
+    gate_i = jax.nn.sigmoid(p.rho_i[..., None] * y_other)          # 1/(1+e^{-rho_i y_other})
+    gate_c = jax.nn.sigmoid(p.rho_c * y_contra)                    # (...,)
+    if coupling == "literal":       # Eq. 2.8 as printed: own y, gated by the other's y
+        inh_i = p.W_i[..., None] * s.y * gate_i
+        inh_c = p.W_c * gate_c * s.y[..., 0]
+    elif coupling == "gated_v":     # our reading (default), see module docstring
+        inh_i = p.W_i[..., None] * s.V[..., ::-1] * 2.0 * gate_i
+        inh_c = p.W_c * V_contra * 2.0 * gate_c
+    else:
+        raise ValueError(f"unknown coupling {coupling!r}")
+    contra = jnp.stack([inh_c, jnp.zeros_like(inh_c)], -1)         # flexor only
+    dV = s.y + inj - inh_i - contra
+    dy = _slow_current(s.V, s.y, s.A_f, sig, p)
+    sf = p.sigma_f[..., None]
+    tmts = (p.tau_m * p.tau_s)[..., None]
+    r = jnp.sqrt(s.V ** 2 + s.y ** 2 + _EPS)
+    dsig = 2.0 * inj * jnp.sqrt(jnp.maximum(tmts * (1.0 + sig - sf), _EPS)) * s.y / r
+    A = jnp.maximum(s.A_f, A_F_MIN)
+    dA = -p.mu[..., None] * ((p.nu[..., None] * sf * s.V / A) ** 2 - i_hc ** 2)
+    deps = p.lam[..., None] * jnp.tanh(p.xi[..., None] * i_hc) * (1.0 - s.eps ** 2 * i_hc ** 2)
+    if not learn:
+        z = jnp.zeros_like(s.V)
+        dsig, dA, deps = z, z, z
+    return RGState(dV, dy, dsig, dA, deps)
+
+
+def rk4(f, s, t, dt):
+    """One classical Runge–Kutta step of ``ds/dt = f(s, t)`` for a pytree state ``s``."""
+    add = lambda a, b, c: jax.tree_util.tree_map(lambda x, y: x + c * y, a, b)
+    k1 = f(s, t)
+    k2 = f(add(s, k1, dt / 2), t + dt / 2)
+    k3 = f(add(s, k2, dt / 2), t + dt / 2)
+    k4 = f(add(s, k3, dt), t + dt)
+    out = jax.tree_util.tree_map(lambda x, a, b, c, d: x + dt / 6 * (a + 2 * b + 2 * c + d),
+                                 s, k1, k2, k3, k4)
+    if isinstance(out, RGState):   # keep learned quantities in their meaningful ranges
+        out = out._replace(A_f=jnp.maximum(out.A_f, A_F_MIN), eps=jnp.clip(out.eps, 0.0, EPS_MAX),
+                           dsig=jnp.clip(out.dsig, -DSIG_MAX, DSIG_MAX))
+    return out
+
+
+def sn(phi, alpha, theta0, alpha0: float = ALPHA0):
+    """Sensory neuron, Eq. 2.9 with theta = alpha0/alpha + theta0 (§2.3.3.1, Fig. 2.4).
+
+    SN = 1 / (1 + exp(alpha (theta - phi))): ~0 below theta0, rises with slope alpha.
+    """
+    a = jnp.maximum(alpha, 1e-3)
+    return jax.nn.sigmoid(a * (phi - (alpha0 / a + theta0)))
+
+
+def pf(rg, w_rg, inputs, weights, n_inputs: int, alpha, theta, alpha_mlr, theta_mlr):
+    """Pattern-formation neuron, Eq. 2.10.
+
+    I = (W_RG->PF * RG + sum_j W_j S_j) / (n + 1);  PF = 1 / (1 + exp(a (theta + theta_MLR - I)))
+    with slope a = alpha * alpha_MLR (our reading: the PF's own slope, Table B.1 ``PF alpha``,
+    scaled by the descending gain alpha_MLR = 1 by default). ``inputs``/``weights``: (..., n)
+    signed contributions (an inhibitory link has a negative sign folded into its weight);
+    ``n_inputs`` is the structural n of the average (static).
+    """
+    tot = w_rg * rg + jnp.sum(weights * inputs, axis=-1)
+    I = tot / (n_inputs + 1.0)
+    a = jnp.maximum(alpha * alpha_mlr, 1e-3)
+    return jax.nn.sigmoid(a * (I - theta - theta_mlr))
+
+
+def mn(pf_out, w_pf, inputs, weights, n_inputs: int, alpha, theta):
+    """Motoneuron, Eq. 2.11: I = (W_PF->MN PF + sum W_j S_j)/(n + 1), MN = sigmoid(alpha (I - theta)).
+    The sigmoid keeps the output in [0, 1] (the range the muscles accept, App. A)."""
+    tot = w_pf * pf_out + jnp.sum(weights * inputs, axis=-1)
+    I = tot / (n_inputs + 1.0)
+    return jax.nn.sigmoid(jnp.maximum(alpha, 1e-3) * (I - theta))
