@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjxgait import export
+from mjxgait.output import export
 from mjxgait.core.resources import models_dir
 from mjxgait.core.types import MUSCLE_NAMES
 
