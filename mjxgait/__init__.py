@@ -29,7 +29,7 @@ _LAZY = {
                    "Sensors", "Trajectory"),
     "core.params": ("Param", "ParamError", "ParamSpec"),
     "core.errors": ("ConfigError",),
-    "scenario.config": ("load_config",),
+    "scenario.config": ("Config", "load_config"),
     "body.model": ("GaitModel", "HarnessConfig", "apply_harness", "load_model", "muscle_power", "sensors"),
     "body.sim": ("Metrics", "RolloutResult", "SimConfig", "rollout", "rollout_batch"),
     "spinal.openloop": ("OpenLoopController",),

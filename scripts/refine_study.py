@@ -6,7 +6,6 @@ random perturbations of the same size. Prints JSON.
     python scripts/refine_study.py RUN_DIR [--steps 20] [--horizon 1.0] [--lr 0.02]
 """
 import argparse
-import copy
 import json
 import time
 from pathlib import Path
@@ -32,8 +31,7 @@ def main():
     a = ap.parse_args()
     cfg = load_config(a.run / "config.toml")
     ex = build_experiment(cfg)
-    short = copy.deepcopy(cfg)
-    short["duration_s"] = a.horizon
+    short = cfg.with_(duration_s=a.horizon)
     ex_s = build_experiment(short)
     theta0 = ex.spec.load(a.run / "best_params.json")
 

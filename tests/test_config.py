@@ -1,21 +1,26 @@
 """Config files, overrides and strict validation."""
+import dataclasses
+import typing
+
 import pytest
 
-from mjxgait.scenario.config import DEFAULTS, SWEEPS_DIR, ConfigError, load_config, parse_override, to_toml
+from mjxgait.scenario.config import (DEFAULTS, OPEN_TABLES, SWEEPS_DIR, Config, ConfigError, FrozenTable,
+                                     load_config, parse_override, to_toml)
 
 REQUIRED_CONFIGS = ("default", "single_joint", "joint6_walk", "muscle8_walk", "muscle8_fog",
                     "phase4_init", "balance")
 
 
 def test_default_file_equals_embedded_default():
-    assert load_config("default") == DEFAULTS
-    assert load_config(None) == DEFAULTS
+    assert load_config("default").to_dict() == DEFAULTS
+    assert load_config(None).to_dict() == DEFAULTS
+    assert load_config("default") == load_config(None)
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in SWEEPS_DIR.glob("*.toml")))
 def test_every_shipped_config_validates(name):
     cfg = load_config(name)
-    assert cfg["name"] == name
+    assert cfg.name == name
 
 
 def test_contract_configs_exist():
@@ -30,7 +35,7 @@ def test_contract_override_keys(key):
     cfg = load_config("muscle8_walk", [key])
     node = cfg
     for part in k:
-        node = node[part]
+        node = getattr(node, part)
     assert node == v
 
 
@@ -68,3 +73,58 @@ def test_resolved_config_round_trips(tmp_path):
     p = tmp_path / "config.toml"
     p.write_text(to_toml(cfg))
     assert load_config(p) == cfg
+
+
+def _check_mirrors(cls, defaults: dict, prefix: str = ""):
+    """The dataclass ``cls`` has exactly the keys of ``defaults``, each annotated with the
+    type its default value has (lists as tuples, open tables as FrozenTable)."""
+    hints = typing.get_type_hints(cls)
+    assert [f.name for f in dataclasses.fields(cls)] == list(defaults), prefix or "top level"
+    for k, ref in defaults.items():
+        hint, dotted = hints[k], prefix + k
+        if isinstance(ref, dict) and dotted not in OPEN_TABLES:
+            _check_mirrors(hint, ref, dotted + ".")
+        elif isinstance(ref, dict):
+            assert hint is FrozenTable, dotted
+        elif isinstance(ref, list):
+            assert typing.get_origin(hint) is tuple, dotted
+        else:
+            assert hint is type(ref), dotted
+
+
+def test_sections_mirror_the_defaults():
+    _check_mirrors(Config, DEFAULTS)
+
+
+def test_resolved_config_is_frozen_and_typed():
+    cfg = load_config("human_walk")
+    assert cfg.optimizer.fidelity.stages_s == (2.0, 5.0, 10.0) and isinstance(cfg.objective.speed_band, tuple)
+    assert isinstance(cfg.duration_s, float) and isinstance(cfg.optimizer.population, int)
+    assert cfg.controller.options == {"variant": "gh2010"}
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.duration_s = 1.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.optimizer.population = 3
+    with pytest.raises(TypeError):
+        cfg.objective.weights["alive"] = 0.0
+    nested = load_config("phase4_init").mlr.schedules["theta_mlr"]
+    assert nested == ((0.0, 5.0), (1.4, 0.0))            # nested lists are tuples too
+    hash(cfg)
+
+
+def test_with_derives_a_validated_copy():
+    cfg = load_config("muscle8_walk")
+    short = cfg.with_(duration_s=1)
+    assert short.duration_s == 1.0 and isinstance(short.duration_s, float) and cfg.duration_s == 10.0
+    assert short.objective.skip_s == cfg.objective.skip_s        # not re-clamped (a derived copy)
+    assert short.with_(duration_s=10.0) == cfg
+    w = cfg.with_({"objective.weights.alive": 3.0, "optimizer.population": 8})
+    assert w.objective.weights == {**cfg.objective.weights, "alive": 3.0} and w.optimizer.population == 8
+    assert cfg.with_({"optimizer.fidelity.keep": [0.5]}).optimizer.fidelity.keep == (0.5,)
+    with pytest.raises(ConfigError, match="did you mean 'optimizer.population'"):
+        cfg.with_({"optimizer.populaton": 8})
+    with pytest.raises(ConfigError, match="must be > 0"):
+        cfg.with_(duration_s=0.0)
+    with pytest.raises(ConfigError, match="objective.weights.alive must be a finite number"):
+        cfg.with_({"objective.weights.alive": "x"})
+

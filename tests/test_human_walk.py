@@ -12,7 +12,7 @@ from mjxgait.analysis import gait
 @pytest.mark.slow
 def test_shipped_human_walk_walks_5s_without_harness():
     cfg = load_config("human_walk", ["duration_s=5.0", "objective.skip_s=1.0"])
-    assert not cfg["harness"]["enabled"]
+    assert not cfg.harness.enabled
     ex = build_experiment(cfg)
     assert ex.shipped_params_path().is_file()
     th = ex.initial_theta()[None].astype(np.float32)

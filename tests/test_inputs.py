@@ -93,22 +93,22 @@ def test_checkpoint_of_other_settings_is_refused(tmp_path, capsys):
 
 
 def test_open_table_overrides_merge_key_by_key():
-    base = load_config("muscle8_walk")["objective"]["weights"]
-    w = load_config("muscle8_walk", ["objective.weights.alive=3"])["objective"]["weights"]
+    base = load_config("muscle8_walk").objective.weights
+    w = load_config("muscle8_walk", ["objective.weights.alive=3"]).objective.weights
     assert w == {**base, "alive": 3} and len(base) > 1
     # an inline table is an explicit replacement
-    assert load_config("muscle8_walk", ["objective.weights={alive=3}"])["objective"]["weights"] == {"alive": 3}
+    assert load_config("muscle8_walk", ["objective.weights={alive=3}"]).objective.weights == {"alive": 3}
     opts = load_config(None, ["controller.arch=reflex", "controller.options.delays=false"])
-    assert opts["controller"]["options"] == {"delays": False}
+    assert opts.controller.options == {"delays": False}
 
 
 def test_skip_longer_than_the_run_is_clamped_with_a_warning(capsys):
     with pytest.warns(ConfigWarning, match="skip_s"):
         cfg = load_config("muscle8_walk", ["duration_s=2"])
-    assert cfg["objective"]["skip_s"] == pytest.approx(0.5)
+    assert cfg.objective.skip_s == pytest.approx(0.5)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert load_config("muscle8_walk")["objective"]["skip_s"] == 2.0     # 10-s run: untouched
+        assert load_config("muscle8_walk").objective.skip_s == 2.0     # 10-s run: untouched
     # the CLIs print it as one 'warning:' line
     assert run_main(lambda a: load_config("muscle8_walk", ["duration_s=2"]) and 0) == 0
     err = capsys.readouterr().err.strip().splitlines()

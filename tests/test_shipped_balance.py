@@ -18,7 +18,7 @@ DURATION_S = 4.0
 @pytest.mark.slow
 def test_shipped_balance_stands_from_three_starts():
     cfg = load_config("balance", [f"duration_s={DURATION_S}"])
-    assert cfg["model"] == "gait2d_walk" and not cfg["harness"]["enabled"]
+    assert cfg.model == "gait2d_walk" and not cfg.harness.enabled
     ex = build_experiment(cfg)
     assert ex.shipped_params_path().is_file()
     th = ex.spec.load(ex.shipped_params_path(), allow_missing=False)[None].astype(np.float32)

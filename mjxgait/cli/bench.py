@@ -97,12 +97,12 @@ def _main(argv=None) -> int:
     info = {"device": str(jax.devices()[0]), "device_kind": jax.devices()[0].device_kind,
             "platform": jax.default_backend(), "cpu_count": os.cpu_count(), "host": platform.node(),
             "jax": jax.__version__, "mujoco": mujoco.__version__, "mujoco_mjx": md.version("mujoco-mjx"),
-            "arch": ex.cfg["controller"]["arch"], "n_params": ex.spec.n_all, "overrides": overrides,
+            "arch": ex.cfg.controller.arch, "n_params": ex.spec.n_all, "overrides": overrides,
             "timestep": m.opt.timestep, "iterations": int(m.opt.iterations),
             "ls_iterations": int(m.opt.ls_iterations), "integrator": int(m.opt.integrator),
             "control_dt": ex.sim_cfg.control_dt, "record_dt": rec, "duration_s": duration,
             "physics_steps": int(round(duration / m.opt.timestep)), "harness": ex.sim_cfg.harness.enabled,
-            "unroll": ex.sim_cfg.unroll, "chunk": ex.cfg["sim"]["chunk"],
+            "unroll": ex.sim_cfg.unroll, "chunk": ex.cfg.sim.chunk,
             "xla_flags": os.environ.get("XLA_FLAGS", "")}
     print(json.dumps(info), flush=True)
     rows = []

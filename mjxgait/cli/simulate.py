@@ -36,7 +36,7 @@ def _main(argv=None) -> int:
 
     # every check that can fail comes before the first compile
     cfg = load_config(args.config, args.overrides)
-    out = args.out or Path("runs") / f"simulate-{cfg['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = args.out or Path("runs") / f"simulate-{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     check_out_dir(out, allow_nonempty=args.force, hint="use --force to overwrite it, or another --out")
     ex = build_experiment(cfg)
     if args.params is not None:
@@ -48,21 +48,21 @@ def _main(argv=None) -> int:
         else:
             theta, source = ex.spec.defaults(free_only=True), "controller defaults"
     say = Progress(args.quiet)
-    say(f"{cfg['name']}: {cfg['controller']['arch']} controller, parameters from {source}, "
-        f"{cfg['duration_s']:g} s -> {out}")
+    say(f"{cfg.name}: {cfg.controller.arch} controller, parameters from {source}, "
+        f"{cfg.duration_s:g} s -> {out}")
     from mjxgait.output.report import evaluate_one, write_outputs
     t0 = time.perf_counter()
     ev = evaluate_one(ex, theta, say=say)
-    summary = write_outputs(ex, ev, out, figures=cfg["output"]["figures"] and not args.no_figures,
-                            video=cfg["output"]["video"] and not args.no_video, say=say,
+    summary = write_outputs(ex, ev, out, figures=cfg.output.figures and not args.no_figures,
+                            video=cfg.output.video and not args.no_video, say=say,
                             extra={"params_source": source, "wall_s": time.perf_counter() - t0,
-                                   **provenance(cfg)})
+                                   **provenance(cfg.seed)})
     if args.format == "opensim":
         from mjxgait.output.export import export_run
         files = export_run(out)
         say(f"OpenSim files: {', '.join(p.name for p in files)}")
     state = "FAILED (non-finite state)" if summary["failed"] else f"fell={summary['fell']}"
-    print(f"{cfg['name']}: distance {r4(summary['distance_m'])} m, speed {r4(summary['speed_m_s'])} m/s, "
+    print(f"{cfg.name}: distance {r4(summary['distance_m'])} m, speed {r4(summary['speed_m_s'])} m/s, "
           f"{state}, xcorr {r4(summary['xcorr'])} -> {out}/summary.json")
     return 0
 

@@ -13,7 +13,6 @@ default (a small sweep that finishes in minutes on a laptop CPU).
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 import time
@@ -32,9 +31,8 @@ def _refine(cfg, ex, theta, quiet):
     from mjxgait.scenario.experiment import build_experiment
     from mjxgait.search.refine import refine
 
-    o = cfg["optimizer"]
-    short = copy.deepcopy(cfg)
-    short["duration_s"] = min(o["refine_duration_s"], cfg["duration_s"])
+    o = cfg.optimizer
+    short = cfg.with_(duration_s=min(o.refine_duration_s, cfg.duration_s))
     ex_s = build_experiment(short)
 
     def smooth(th):
@@ -42,9 +40,9 @@ def _refine(cfg, ex, theta, quiet):
         return jnp.nan_to_num(fit[0], nan=-1e3)
 
     t0 = time.perf_counter()
-    rr = refine(smooth, theta, ex.spec, steps=o["refine_steps"], lr=o["refine_lr"],
-                clip_norm=o["refine_clip"], exact_fn=ex.fitness, progress=not quiet)
-    info = {"steps": o["refine_steps"], "horizon_s": short["duration_s"], "improved": bool(rr.improved),
+    rr = refine(smooth, theta, ex.spec, steps=o.refine_steps, lr=o.refine_lr,
+                clip_norm=o.refine_clip, exact_fn=ex.fitness, progress=not quiet)
+    info = {"steps": o.refine_steps, "horizon_s": short.duration_s, "improved": bool(rr.improved),
             "exact_before": float(rr.value0), "exact_after": float(rr.value),
             "skipped_steps": int(np.sum(rr.skipped)),
             "grad_norm_median": float(np.nanmedian(rr.grad_norms)) if len(rr.grad_norms) else None,
@@ -91,21 +89,21 @@ def _main(argv=None) -> int:
         check_out_dir(out, allow_nonempty=True)
     else:
         cfg = load_config(args.config, args.overrides)
-        out = args.out or Path("runs") / f"{cfg['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
+        out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
         if (out / "checkpoint.npz").exists():
             raise ConfigError(f"{out} already holds a run; use --resume {out} or another --out")
         check_out_dir(out, allow_nonempty=args.force, hint="use --force to start a run there, or another --out")
-    o = cfg["optimizer"]
-    if o["devices"] < 0:
-        raise ConfigError(f"optimizer.devices must be >= 0 (0 = all local devices), got {o['devices']}")
+    o = cfg.optimizer
+    if o.devices < 0:
+        raise ConfigError(f"optimizer.devices must be >= 0 (0 = all local devices), got {o.devices}")
     try:                              # devices is not in the resume fingerprint: may change
-        cma = CMAConfig(population=o["population"], generations=o["generations"], sigma_init=o["sigma_init"], bounds=o["bounds"],
-                        strategy=o["strategy"], restarts=o["restarts"], seed=cfg["seed"],
-                        chunk=cfg["sim"]["chunk"] or None, devices=o["devices"],
-                        max_wall_s=o["max_wall_s"] or None)
+        cma = CMAConfig(population=o.population, generations=o.generations, sigma_init=o.sigma_init, bounds=o.bounds,
+                        strategy=o.strategy, restarts=o.restarts, seed=cfg.seed,
+                        chunk=cfg.sim.chunk or None, devices=o.devices,
+                        max_wall_s=o.max_wall_s or None)
         n_dev = len(cma.resolve_devices())
-        if n_dev > 1 and o["population"] % n_dev:
-            raise ValueError(f"population {o['population']} is not divisible by the {n_dev} devices "
+        if n_dev > 1 and o.population % n_dev:
+            raise ValueError(f"population {o.population} is not divisible by the {n_dev} devices "
                              f"it is sharded over; choose a multiple of {n_dev} (or fewer devices)")
     except ValueError as e:
         raise ConfigError(f"optimizer.devices / optimizer.population: {e}") from None
@@ -114,7 +112,7 @@ def _main(argv=None) -> int:
                           f"({saved.get('config')}); only generations, target, chunk and devices may change")
     ex = build_experiment(cfg)
     theta0 = None
-    if o["init"] == "shipped":
+    if o.init == "shipped":
         if not ex.shipped_params_path().is_file():
             raise ConfigError(f"optimizer.init = 'shipped' but {ex.shipped_params_path()} does not exist")
         theta0 = load_params(ex.spec, ex.shipped_params_path())
@@ -137,43 +135,43 @@ def _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0) -> int:
     from mjxgait.core.runinfo import SWEEP_UNITS, code_version, provenance, r4
     from mjxgait.output import plots
 
-    o = cfg["optimizer"]
+    o = cfg.optimizer
     if not args.quiet:
-        print(f"[mjxgait] {cfg['name']}: {cfg['controller']['arch']} controller, {ex.spec.n_free} free "
+        print(f"[mjxgait] {cfg.name}: {cfg.controller.arch} controller, {ex.spec.n_free} free "
               f"parameters, population {cma.population} x {cma.generations} generations"
               f"{f' on {n_dev} devices' if n_dev > 1 else ''}, "
-              f"{cfg['duration_s']:g} s per rollout -> {out}", file=sys.stderr, flush=True)
+              f"{cfg.duration_s:g} s per rollout -> {out}", file=sys.stderr, flush=True)
 
     def fitness_terms(theta):       # + failed mask and per-candidate terms (population.npz)
         import jax.numpy as jnp
         fit, terms = ex.robust_score(theta)       # = score(rollout) unless objective.robust_starts > 1
         if "sim_s" not in terms:                  # simulated seconds per candidate (history.csv)
-            terms["sim_s"] = jnp.full(fit.shape, cfg["duration_s"] * len(ex.start_offsets()), jnp.float32)
+            terms["sim_s"] = jnp.full(fit.shape, cfg.duration_s * len(ex.start_offsets()), jnp.float32)
         return fit, terms.pop("failed") > 0, terms
 
     try:
-        res = run_cmaes(fitness_terms, ex.spec, cma, out_dir=out, checkpoint_every=o["checkpoint_every"],
+        res = run_cmaes(fitness_terms, ex.spec, cma, out_dir=out, checkpoint_every=o.checkpoint_every,
                         resume=args.resume is not None, progress=not args.quiet, theta0=theta0)
     except CheckpointError as e:
         raise ConfigError(str(e)) from None
     theta = np.asarray(res.best_theta)
     refine_info = None
-    if o["refine_steps"] > 0 and np.all(np.isfinite(theta)):
-        say(f"gradient refinement of the best ({o['refine_steps']} steps)")
+    if o.refine_steps > 0 and np.all(np.isfinite(theta)):
+        say(f"gradient refinement of the best ({o.refine_steps} steps)")
         theta, refine_info = _refine(cfg, ex, theta, args.quiet)
     say("evaluating the best parameters in full (-> best/)")
     ev = evaluate_one(ex, theta, say=say)
     best_params = ex.spec.save(out / "best_params.json", theta, fitness=ev["fitness"],
-                               config=cfg["name"], generations=res.generations)
-    if cfg["output"]["figures"] and len(res.history):
+                               config=cfg.name, generations=res.generations)
+    if cfg.output.figures and len(res.history):
         plots.score_history(res.history, list(HISTORY_COLUMNS), out / "score_history.png")
-    best = write_outputs(ex, ev, out / "best", figures=cfg["output"]["figures"],
-                         video=cfg["output"]["video"] and not args.no_video, say=say,
-                         extra=provenance(cfg))
+    best = write_outputs(ex, ev, out / "best", figures=cfg.output.figures,
+                         video=cfg.output.video and not args.no_video, say=say,
+                         extra=provenance(cfg.seed))
     sim_seconds = float(np.nansum(res.history[:, list(HISTORY_COLUMNS).index("sim_s")])) \
         if len(res.history) else 0.0
     summary = clean_json({
-        "config": cfg["name"], "best_score": ev["fitness"], "generations": res.generations,
+        "config": cfg.name, "best_score": ev["fitness"], "generations": res.generations,
         "population": res.population, "restarts": res.restarts, "evaluations": res.evaluations,
         "wall_s": time.perf_counter() - t0, "optimizer_wall_s": res.wall_s,
         "sim_seconds": sim_seconds, "best_params": str(best_params.resolve()),
@@ -181,7 +179,7 @@ def _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0) -> int:
         "best_terms": ev["terms"], "best_gait": {k: best[k] for k in (
             "distance_m", "speed_m_s", "fell", "fall_time_s", "period_s", "xcorr", "xcorr_signals")},
         "history": "history.csv", "best_dir": "best",
-        "seed": cfg["seed"], "code_version": code_version(), "units": SWEEP_UNITS,
+        "seed": cfg.seed, "code_version": code_version(), "units": SWEEP_UNITS,
     })
     (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
     if not args.quiet:

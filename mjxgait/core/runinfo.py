@@ -51,9 +51,9 @@ def code_version() -> str:
         return __version__
 
 
-def provenance(cfg: dict) -> dict:
-    """``seed``, ``code_version`` and ``units`` for a summary."""
-    return {"seed": cfg["seed"], "code_version": code_version(), "units": SUMMARY_UNITS}
+def provenance(seed: int) -> dict:
+    """``seed`` (the config's), ``code_version`` and ``units`` for a summary."""
+    return {"seed": seed, "code_version": code_version(), "units": SUMMARY_UNITS}
 
 
 def r4(x, sig: int = 4):

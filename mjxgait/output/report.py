@@ -80,7 +80,7 @@ def cpg_frequency(ex: Experiment, aux: dict, theta_full: np.ndarray, skip: int) 
     if "rg" in aux:
         rg = np.asarray(aux["rg"]).reshape(np.asarray(aux["rg"]).shape[0], -1)
         return dominant_frequency(rg[:, 0], ex.sim_cfg.record_dt, skip)
-    if ex.cfg["controller"]["arch"] == "openloop":
+    if ex.cfg.controller.arch == "openloop":
         return 1.0 / float(theta_full[0])
     return float("nan")
 
@@ -93,18 +93,18 @@ def evaluate_one(ex: Experiment, theta, say=None) -> dict:
     say = say or runinfo.Progress(quiet=True)
     fn = ex.evaluate_jit
     if not say.quiet:           # compile apart from the run, to say where the time goes
-        fn = runinfo.compile_step(say, f"the {ex.cfg['controller']['arch']} rollout of {ex.cfg['name']} "
-                                  f"({ex.cfg['duration_s']:g} s)", fn, theta)
-    with say.step(f"simulating {ex.cfg['duration_s']:g} s"):
+        fn = runinfo.compile_step(say, f"the {ex.cfg.controller.arch} rollout of {ex.cfg.name} "
+                                  f"({ex.cfg.duration_s:g} s)", fn, theta)
+    with say.step(f"simulating {ex.cfg.duration_s:g} s"):
         res, fit, terms = jax.block_until_ready(fn(theta))
     say("scoring (gait events, cross-correlation with the reference)")
-    o = ex.cfg["objective"]
+    o = ex.cfg.objective
     xr = objectives.xcorr_terms(res.traj, ex.reference, signals=ex.signals,
-                                periods=tuple(float(p) for p in ex.periods), n_shifts=o["n_shifts"],
-                                skip_s=o["skip_s"], dt=ex.sim_cfg.record_dt)
-    _, gp = gait.analyse_trajectory(res.traj, skip_s=o["skip_s"], dt=ex.sim_cfg.record_dt)
+                                periods=tuple(float(p) for p in ex.periods), n_shifts=o.n_shifts,
+                                skip_s=o.skip_s, dt=ex.sim_cfg.record_dt)
+    _, gp = gait.analyse_trajectory(res.traj, skip_s=o.skip_s, dt=ex.sim_cfg.record_dt)
     # robust gait measures (mjxgait issue 12): summary["gait"], period_s and cadence
-    gsum, gm = gait.summarise_gait(res.traj, load_default_reference(), skip_s=o["skip_s"],
+    gsum, gm = gait.summarise_gait(res.traj, load_default_reference(), skip_s=o.skip_s,
                                    dt=ex.sim_cfg.record_dt, with_measures=True,
                                    leg_length=gait.leg_length_m(ex.gm.mj_model))
     one = lambda tree: jax.tree_util.tree_map(lambda a: np.asarray(a[0]), tree)  # noqa: E731
@@ -123,9 +123,9 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
     res, m, xr, gp = ev["res"], ev["res"].metrics, ev["xcorr"], ev["gait"]
     tr = res.traj
     dur = float(m.duration_s)
-    skip = int(round(ex.cfg["objective"]["skip_s"] / ex.sim_cfg.record_dt))
+    skip = int(round(ex.cfg.objective.skip_s / ex.sim_cfg.record_dt))
     summary = {
-        "config": ex.cfg["name"],
+        "config": ex.cfg.name,
         "distance_m": float(m.distance_m),
         "speed_m_s": float(m.distance_m) / dur,
         "fell": bool(m.fell),
@@ -181,7 +181,7 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
                                       segments=segments)
         if "gait_measures" in ev:
             figs.update(plots_gait.gait_figures(tr, ev["gait_measures"], load_default_reference(), out,
-                                                skip_s=ex.cfg["objective"]["skip_s"]))
+                                                skip_s=ex.cfg.objective.skip_s))
         figs["muscles"] = plots.muscles(t, tr.excitation, tr.activation, out / "muscles.png")
         p = plots.controller_signals(t, res.aux, out / "controller_signals.png",
                                      getattr(ex.ctrl, "cpg_names", None))
@@ -204,7 +204,7 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
     if video:
         say("video (rendering every frame on the CPU; --no-video skips it) ...")
         err = render_video(ex.gm.mj_model, res.qpos, ex.sim_cfg.record_dt, out / "video.mp4",
-                           fps=ex.cfg["output"]["video_fps"])
+                           fps=ex.cfg.output.video_fps)
         summary["video"] = None if err else "video.mp4"
         if err:
             summary["video_error"] = err

@@ -5,15 +5,23 @@ Every key that may appear is in :data:`DEFAULTS`; an unknown key, a wrong type o
 value raises :class:`ConfigError` with the offending dotted key (and a suggestion for a
 misspelling). Tables listed in :data:`OPEN_TABLES` take arbitrary keys (e.g. MLR
 schedules and objective weights); their consumers validate them.
+
+:func:`load_config` returns a :class:`Config`: frozen dataclasses, one per section
+(``cfg.optimizer.population``, ``cfg.objective.weights``), lists as tuples and open tables as
+read-only mappings. ``cfg.with_(duration_s=1.0)`` (dotted keys: ``cfg.with_({"objective.skip_s":
+0.1})``) is a validated derived copy; ``cfg.to_dict()`` the plain nested dict and
+:func:`to_toml` its TOML (the run folder's ``config.toml``, which loads back equal).
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import functools
 import math
 import tomllib
 import warnings
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -214,8 +222,33 @@ def resolve_config_path(name_or_path: str | Path) -> Path:
     raise ConfigError(f"config not found: {name_or_path} (looked in {', '.join(map(str, cands))})")
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | tuple = ()) -> dict:
-    """Defaults <- TOML file (optional) <- ``key=value`` overrides, validated."""
+def _set_dotted(cfg: dict, keys: list[str], val: Any, label: str) -> None:
+    """Validate and set ``keys`` (a dotted path) to ``val`` in the resolved dict ``cfg``; a key
+    inside an open table merges into it (the table's other keys stay)."""
+    n = next((k for k in range(1, len(keys)) if ".".join(keys[:k]) in OPEN_TABLES), None)
+    if n is not None:           # a key inside an open table: merge, keep the table's other keys
+        table = copy.deepcopy(functools.reduce(lambda d, k: d[k], keys[:n], cfg))
+        cur = table
+        for k in keys[n:-1]:
+            if not isinstance(cur.get(k), dict):
+                cur[k] = {}
+            cur = cur[k]
+        cur[keys[-1]] = val
+        keys, val = keys[:n], table
+    nested: dict = {}
+    cur = nested
+    for k in keys[:-1]:
+        cur = cur.setdefault(k, {})
+    cur[keys[-1]] = val
+    try:
+        _walk(DEFAULTS, nested, "", cfg)
+    except ConfigError as e:
+        raise ConfigError(f"{label}: {e}") from None
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple = ()) -> "Config":
+    """Defaults <- TOML file (optional) <- ``key=value``
+    overrides, validated, as a :class:`Config`."""
     cfg = copy.deepcopy(DEFAULTS)
     if path is not None:
         p = resolve_config_path(path)
@@ -231,30 +264,16 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple = (
             cfg["name"] = p.stem
     for text in overrides:
         keys, val = parse_override(text)
-        n = next((k for k in range(1, len(keys)) if ".".join(keys[:k]) in OPEN_TABLES), None)
-        if n is not None:           # a key inside an open table: merge, keep the table's other keys
-            table = copy.deepcopy(functools.reduce(lambda d, k: d[k], keys[:n], cfg))
-            cur = table
-            for k in keys[n:-1]:
-                if not isinstance(cur.get(k), dict):
-                    cur[k] = {}
-                cur = cur[k]
-            cur[keys[-1]] = val
-            keys, val = keys[:n], table
-        nested: dict = {}
-        cur = nested
-        for k in keys[:-1]:
-            cur = cur.setdefault(k, {})
-        cur[keys[-1]] = val
-        try:
-            _walk(DEFAULTS, nested, "", cfg)
-        except ConfigError as e:
-            raise ConfigError(f"--set {text}: {e}") from None
+        _set_dotted(cfg, keys, val, f"--set {text}")
     _check_skip(cfg)
+    _check_open(cfg)
+    return _build(cfg)
+
+
+def _check_open(cfg: dict) -> None:
     for k, v in cfg["objective"]["weights"].items():      # open table, but every value a weight
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise ConfigError(f"objective.weights.{k} must be a finite number, got {v!r}")
-    return cfg
 
 
 def _check_skip(cfg: dict) -> None:
@@ -269,8 +288,210 @@ def _check_skip(cfg: dict) -> None:
         o["skip_s"] = new
 
 
-def to_toml(cfg: dict) -> str:
-    """Serialise a resolved config (for the run folder)."""
+# -- the typed, resolved config ---------------------------------------------------------------
+# One frozen dataclass per section of DEFAULTS (same keys; tests/test_config.py keeps them equal).
+# Values are DEFAULTS' types with lists as tuples and open tables as FrozenTable.
+
+class FrozenTable(Mapping):
+    """A read-only mapping (an open table: ``controller.options``, ``mlr.schedules``,
+    ``objective.weights``); nested lists are tuples, nested tables FrozenTables. Equal to a
+    dict with the same items; hashable when its values are."""
+
+    __slots__ = ("_d",)
+
+    def __init__(self, items: Mapping[str, Any] = ()):
+        object.__setattr__(self, "_d", {k: _freeze(v) for k, v in dict(items).items()})
+
+    def __getitem__(self, key: str) -> Any:
+        return self._d[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._d)
+
+    def __len__(self) -> int:
+        return len(self._d)
+
+    def __hash__(self) -> int:
+        return hash(tuple(sorted(self._d.items())))
+
+    def __setattr__(self, name, value):
+        raise AttributeError("FrozenTable is read-only")
+
+    def __reduce__(self):
+        return FrozenTable, (self._d,)
+
+    def __repr__(self) -> str:
+        return f"FrozenTable({self._d!r})"
+
+
+def _freeze(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return v if isinstance(v, FrozenTable) else FrozenTable(v)
+    if isinstance(v, (list, tuple)):
+        return tuple(_freeze(x) for x in v)
+    return v
+
+
+def _thaw(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return {k: _thaw(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_thaw(x) for x in v]
+    return v
+
+
+class _Section:
+    """Shared by the section dataclasses: ``to_dict()``, the plain (TOML/JSON) values."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: (v.to_dict() if isinstance(v := getattr(self, f.name), _Section) else _thaw(v))
+                for f in dataclasses.fields(self)}
+
+
+@dataclasses.dataclass(frozen=True)
+class SimSection(_Section):
+    """``[sim]``: time steps [s], start state, fall criteria, batching (see DEFAULTS)."""
+    control_dt: float
+    record_dt: float
+    timestep: float
+    iterations: int
+    ls_iterations: int
+    fall_height: float
+    max_trunk_lean: float
+    init_speed: float
+    init_pose: str
+    chunk: int
+    unroll: int
+
+
+@dataclasses.dataclass(frozen=True)
+class HarnessSection(_Section):
+    """``[harness]``: the supportive harness (§3.3.2.1); stiffness [N/m], lengths [m]."""
+    enabled: bool
+    k: float
+    rest_length: float
+    anchor_height: float
+    damping: float
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerSection(_Section):
+    """``[controller]``: architecture, fixed/freed parameter names, options (open table)."""
+    arch: str
+    fixed: tuple[str, ...]
+    free: tuple[str, ...]
+    options: FrozenTable
+
+
+@dataclasses.dataclass(frozen=True)
+class MLRSection(_Section):
+    """``[mlr]``: constant sigma_s (> 0 replaces the schedule) and schedules (open table)."""
+    sigma_s: float
+    schedules: FrozenTable
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectiveSection(_Section):
+    """``[objective]``: term weights (open table) and the scoring settings."""
+    weights: FrozenTable
+    signals: str
+    period_min: float
+    period_max: float
+    n_periods: int
+    n_shifts: int
+    skip_s: float
+    target_speed: float
+    target_foot_load: float
+    speed_band: tuple[float, ...]
+    grf_threshold: float
+    trunk_target: float
+    robust_starts: int
+    robust_speed: float
+    robust_reduce: str
+
+
+@dataclasses.dataclass(frozen=True)
+class FidelitySection(_Section):
+    """``[optimizer.fidelity]``: stage end times [s] and keep fractions (off when empty)."""
+    stages_s: tuple[float, ...]
+    keep: tuple[float, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class OptimizerSection(_Section):
+    """``[optimizer]``: CMA-ES, restarts, devices, checkpoints, refinement, fidelity."""
+    strategy: str
+    population: int
+    generations: int
+    sigma_init: float
+    bounds: str
+    restarts: int
+    devices: int
+    checkpoint_every: int
+    init: str
+    refine_steps: int
+    refine_lr: float
+    refine_clip: float
+    refine_duration_s: float
+    max_wall_s: float
+    fidelity: FidelitySection
+
+
+@dataclasses.dataclass(frozen=True)
+class OutputSection(_Section):
+    """``[output]``: figures and video of the report."""
+    figures: bool
+    video: bool
+    video_fps: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Config(_Section):
+    """A resolved, validated config (:func:`load_config`). Immutable: derive copies with
+    :meth:`with_`."""
+    name: str
+    seed: int
+    duration_s: float
+    model: str
+    sim: SimSection
+    harness: HarnessSection
+    controller: ControllerSection
+    mlr: MLRSection
+    objective: ObjectiveSection
+    optimizer: OptimizerSection
+    output: OutputSection
+
+    def with_(self, changes: Mapping[str, Any] | None = None, /, **kw: Any) -> "Config":
+        """A copy with ``changes`` (dotted keys, e.g. ``{"objective.skip_s": 0.1}``) and
+        ``kw`` (top-level keys, e.g. ``duration_s=1.0``) applied and validated like ``--set``
+        (a key inside an open table merges into it). Unlike :func:`load_config` it does not
+        clamp ``objective.skip_s`` to the new duration: a derived copy keeps what it is not
+        told to change."""
+        d = self.to_dict()
+        for key, val in {**(changes or {}), **kw}.items():
+            _set_dotted(d, key.split("."), _thaw(val), f"with_({key}=...)")
+        _check_open(d)
+        return _build(d)
+
+
+_SECTIONS: dict[str, type] = {"sim": SimSection, "harness": HarnessSection, "controller": ControllerSection,
+                              "mlr": MLRSection, "objective": ObjectiveSection,
+                              "optimizer": OptimizerSection, "output": OutputSection,
+                              "optimizer.fidelity": FidelitySection}
+
+
+def _build(d: dict, cls: type = Config, prefix: str = "") -> Any:
+    """The validated dict ``d`` -> the dataclass ``cls`` (sections recursively)."""
+    kw = {}
+    for k, v in d.items():
+        sub = _SECTIONS.get(prefix + k)
+        kw[k] = _build(v, sub, f"{prefix}{k}.") if sub is not None else _freeze(v)
+    return cls(**kw)
+
+
+def to_toml(cfg: "Config") -> str:
+    """Serialise a resolved config (for the run folder): every key, no ``extends``;
+    ``load_config`` of the text gives an equal :class:`Config`."""
     def fmt(v):
         if isinstance(v, bool):
             return "true" if v else "false"
@@ -285,7 +506,7 @@ def to_toml(cfg: dict) -> str:
         return str(v)
 
     lines, tables = [], []
-    for k, v in cfg.items():
+    for k, v in cfg.to_dict().items():
         if isinstance(v, dict):
             tables.append((k, v))
         else:

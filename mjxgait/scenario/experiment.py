@@ -18,18 +18,18 @@ import numpy as np
 from mjxgait.body import model as mdl
 from mjxgait.analysis import objectives
 from mjxgait.body import sim
-from mjxgait.scenario.config import SWEEPS_DIR, ConfigError
+from mjxgait.scenario.config import SWEEPS_DIR, Config, ConfigError
 from mjxgait.core.params import ParamSpec
 from mjxgait.analysis.reference import Reference, load_default_reference
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 
 
-def make_controller_from_config(cfg: dict, gm: "mdl.GaitModel | None" = None):
+def make_controller_from_config(cfg: Config, gm: "mdl.GaitModel | None" = None):
     """Controller named by ``controller.arch`` with ``controller.options`` and the MLR table
     (``gm``: the loaded model, for controllers that need its geometry)."""
-    arch = cfg["controller"]["arch"]
-    dt = cfg["sim"]["control_dt"]
-    opts = dict(cfg["controller"]["options"])
+    arch = cfg.controller.arch
+    dt = cfg.sim.control_dt
+    opts = dict(cfg.controller.options)
     if arch == "openloop":
         from mjxgait.spinal.openloop import OpenLoopController
         if opts:
@@ -47,10 +47,10 @@ def make_controller_from_config(cfg: dict, gm: "mdl.GaitModel | None" = None):
     from mjxgait.spinal.mlr import MLRConfig
     from mjxgait.spinal.network import make_controller
     try:
-        mlr = MLRConfig.from_dict(cfg["mlr"]["schedules"])
+        mlr = MLRConfig.from_dict(cfg.mlr.schedules)
     except ValueError as e:
         raise ConfigError(f"mlr.schedules: {e}") from None
-    sigma = cfg["mlr"]["sigma_s"]
+    sigma = cfg.mlr.sigma_s
     try:
         if arch == "muscle8_reflex":
             from mjxgait.spinal.hybrid import make_muscle8_reflex
@@ -60,9 +60,9 @@ def make_controller_from_config(cfg: dict, gm: "mdl.GaitModel | None" = None):
         raise ConfigError(f"controller.options for {arch}: {e}") from None
 
 
-def xcorr_signal_names(cfg: dict, reference: Reference) -> tuple[str, ...]:
+def xcorr_signal_names(cfg: Config, reference: Reference) -> tuple[str, ...]:
     names = list(JOINT_NAMES)
-    parts = cfg["objective"]["signals"].split("+")
+    parts = cfg.objective.signals.split("+")
     if "emg" in parts:
         names += [f"emg.{m}" for m in MUSCLE_NAMES if f"emg.{m}" in reference.signal_names]
     if "grf" in parts:
@@ -72,7 +72,7 @@ def xcorr_signal_names(cfg: dict, reference: Reference) -> tuple[str, ...]:
 
 @dataclass(frozen=True, eq=False)
 class Experiment:
-    cfg: dict
+    cfg: Config
     gm: mdl.GaitModel
     ctrl: object
     spec: ParamSpec            # controller spec with the config's free/fixed choice
@@ -87,7 +87,7 @@ class Experiment:
         return self.spec.expand(theta)
 
     def shipped_params_path(self) -> Path:
-        return SWEEPS_DIR / "params" / f"{self.cfg['name']}.json"
+        return SWEEPS_DIR / "params" / f"{self.cfg.name}.json"
 
     def initial_theta(self) -> np.ndarray:
         """Shipped best-known parameters for this config if present, else the defaults."""
@@ -101,7 +101,7 @@ class Experiment:
         > 0 a larger batch runs ``chunk`` candidates at a time (``lax.map``), bounding memory."""
         P = self.expand(jnp.asarray(theta, jnp.float32))
         one = functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg, data0=data0)
-        c = int(self.cfg["sim"]["chunk"])
+        c = int(self.cfg.sim.chunk)
         if c and P.shape[0] > c:
             return jax.lax.map(one, P, batch_size=c)
         return jax.vmap(one)(P)
@@ -111,15 +111,15 @@ class Experiment:
         """(fitness (B,), terms dict of (B,)). Failed candidates get NaN fitness (the
         optimiser gives them its worst value). ``skip_s``: override of objective.skip_s
         (partial trajectories of :mod:`mjxgait.search.fidelity`)."""
-        o = self.cfg["objective"]
+        o = self.cfg.objective
         xkw = dict(signals=self.signals, periods=tuple(float(x) for x in self.periods),
-                   n_shifts=o["n_shifts"], skip_s=o["skip_s"] if skip_s is None else skip_s)
+                   n_shifts=o.n_shifts, skip_s=o.skip_s if skip_s is None else skip_s)
         if smooth_temperature is not None:
             xkw["smooth_temperature"] = smooth_temperature
         fit, terms = objectives.evaluate(
-            res.traj, dict(o["weights"]), reference=self.reference, target_speed=o["target_speed"],
+            res.traj, dict(o.weights), reference=self.reference, target_speed=o.target_speed,
             dt=self.sim_cfg.record_dt, xcorr_kw=xkw, fail_fitness=jnp.nan,
-            target_foot_load=o["target_foot_load"], cost_kw=self.cost_kw)
+            target_foot_load=o.target_foot_load, cost_kw=self.cost_kw)
         failed = res.metrics.failed
         terms = dict(terms, failed=failed.astype(jnp.float32))
         return jnp.where(failed, jnp.nan, fit), terms
@@ -129,19 +129,19 @@ class Experiment:
         """Keyword arguments of the :mod:`mjxgait.analysis.gait_costs` terms from the config (and
         the reference cycles of the heel-strike-aligned ``hs_corr``)."""
         from mjxgait.analysis.gait_measures import reference_curves
-        o = self.cfg["objective"]
-        lo, hi = (float(x) for x in o["speed_band"])
+        o = self.cfg.objective
+        lo, hi = (float(x) for x in o.speed_band)
         return dict(joint_range=self.gm.joint_range, speed_lo=lo, speed_hi=hi,
-                    grf_threshold=o["grf_threshold"], trunk_target=o["trunk_target"],
+                    grf_threshold=o.grf_threshold, trunk_target=o.trunk_target,
                     ref_curves=reference_curves(load_default_reference()))
 
     def start_offsets(self) -> np.ndarray:
         """(S,) initial forward-speed offsets [m/s] of the robust starts (``objective.
         robust_starts`` evenly over ±``robust_speed``; ``[0]`` when S = 1). Deterministic,
         so a resumed sweep scores exactly as an uninterrupted one."""
-        o = self.cfg["objective"]
-        n = int(o["robust_starts"])
-        return np.zeros(1) if n == 1 else np.linspace(-o["robust_speed"], o["robust_speed"], n)
+        o = self.cfg.objective
+        n = int(o.robust_starts)
+        return np.zeros(1) if n == 1 else np.linspace(-o.robust_speed, o.robust_speed, n)
 
     def start_scores(self, theta):
         """Fitness (S, B) and terms {k: (S, B)} of each candidate from each perturbed start:
@@ -164,15 +164,15 @@ class Experiment:
         start failed; terms are means over the starts (``failed``: any). With one start this
         is :meth:`score` of :meth:`rollout`. This is what the sweep optimises; reports
         (``simulate``, ``best/``) show the nominal start."""
-        fid = self.cfg["optimizer"]["fidelity"]
+        fid = self.cfg.optimizer.fidelity
         from mjxgait.search.fidelity import active_stages, staged_score
-        stages, keep = active_stages(fid["stages_s"], fid["keep"], self.cfg["duration_s"])
+        stages, keep = active_stages(fid.stages_s, fid.keep, self.cfg.duration_s)
         if stages:
             return staged_score(self, theta, stages, keep)
         if len(self.start_offsets()) == 1:
             return self.score(self.rollout(theta))
         fits, terms = self.start_scores(theta)
-        return reduce_starts(fits, terms, self.cfg["objective"]["robust_reduce"])
+        return reduce_starts(fits, terms, self.cfg.objective.robust_reduce)
 
     def fitness(self, theta):
         """theta (B, n_free) -> fitness (B,), higher is better, NaN = failed."""
@@ -199,20 +199,20 @@ def reduce_starts(fits, terms, how: str = "min"):
     return fit, out
 
 
-def build_experiment(cfg: dict) -> Experiment:
+def build_experiment(cfg: Config) -> Experiment:
     """Resolve every part of a validated config (see :mod:`mjxgait.scenario.config`)."""
-    s, h = cfg["sim"], cfg["harness"]
+    s, h = cfg.sim, cfg.harness
     try:
-        gm = mdl.load_model(cfg["model"], timestep=s["timestep"] or None,
-                            iterations=s["iterations"] or None, ls_iterations=s["ls_iterations"] or None)
+        gm = mdl.load_model(cfg.model, timestep=s.timestep or None,
+                            iterations=s.iterations or None, ls_iterations=s.ls_iterations or None)
     except FileNotFoundError as e:
         raise ConfigError(str(e)) from None
-    harness = mdl.HarnessConfig(enabled=h["enabled"], k=h["k"], rest_length=h["rest_length"],
-                                anchor_height=h["anchor_height"], damping=h["damping"])
-    sim_cfg = sim.SimConfig(duration_s=cfg["duration_s"], control_dt=s["control_dt"],
-                            record_dt=s["record_dt"], fall_height=s["fall_height"],
-                            max_trunk_lean=s["max_trunk_lean"], init_speed=s["init_speed"],
-                            harness=harness, unroll=s["unroll"], init_pose=s["init_pose"])
+    harness = mdl.HarnessConfig(enabled=h.enabled, k=h.k, rest_length=h.rest_length,
+                                anchor_height=h.anchor_height, damping=h.damping)
+    sim_cfg = sim.SimConfig(duration_s=cfg.duration_s, control_dt=s.control_dt,
+                            record_dt=s.record_dt, fall_height=s.fall_height,
+                            max_trunk_lean=s.max_trunk_lean, init_speed=s.init_speed,
+                            harness=harness, unroll=s.unroll, init_pose=s.init_pose)
     try:
         sim_cfg.counts(gm.timestep)
     except ValueError as e:
@@ -220,33 +220,33 @@ def build_experiment(cfg: dict) -> Experiment:
     ctrl = make_controller_from_config(cfg, gm)
     spec = ctrl.spec
     try:
-        if cfg["controller"]["fixed"]:
-            spec = spec.with_fixed(cfg["controller"]["fixed"])
-        if cfg["controller"]["free"]:
-            spec = spec.with_fixed(cfg["controller"]["free"], fixed=False)
+        if cfg.controller.fixed:
+            spec = spec.with_fixed(cfg.controller.fixed)
+        if cfg.controller.free:
+            spec = spec.with_fixed(cfg.controller.free, fixed=False)
     except ValueError as e:
         raise ConfigError(f"controller.fixed/free: {e}") from None
     if spec.n_free == 0:
         raise ConfigError("no free parameters left to optimise")
-    o = cfg["objective"]
-    fid = cfg["optimizer"]["fidelity"]
+    o = cfg.objective
+    fid = cfg.optimizer.fidelity
     try:
         from mjxgait.search.fidelity import active_stages, check_fidelity
-        check_fidelity(fid["stages_s"], fid["keep"], cfg["duration_s"], s["record_dt"])
+        check_fidelity(fid.stages_s, fid.keep, cfg.duration_s, s.record_dt)
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    if active_stages(fid["stages_s"], fid["keep"], cfg["duration_s"])[0] \
-            and o["robust_starts"] > 1:
+    if active_stages(fid.stages_s, fid.keep, cfg.duration_s)[0] \
+            and o.robust_starts > 1:
         raise ConfigError("optimizer.fidelity and objective.robust_starts > 1 cannot be combined yet")
-    sb = o["speed_band"]
+    sb = o.speed_band
     if len(sb) != 2 or not all(isinstance(x, (int, float)) for x in sb) or not sb[0] <= sb[1]:
-        raise ConfigError(f"objective.speed_band must be [lo, hi] with lo <= hi, got {sb!r}")
-    if not o["period_min"] < o["period_max"]:
+        raise ConfigError(f"objective.speed_band must be [lo, hi] with lo <= hi, got {list(sb)!r}")
+    if not o.period_min < o.period_max:
         raise ConfigError("objective.period_min must be < objective.period_max")
-    unknown = set(o["weights"]) - set(objectives.TERMS)
+    unknown = set(o.weights) - set(objectives.TERMS)
     if unknown:
         raise ConfigError(f"objective.weights: unknown terms {sorted(unknown)}; known: {list(objectives.TERMS)}")
     reference = load_default_reference()
     signals = xcorr_signal_names(cfg, reference)
-    periods = np.linspace(o["period_min"], o["period_max"], o["n_periods"]).astype(np.float32)
+    periods = np.linspace(o.period_min, o.period_max, o.n_periods).astype(np.float32)
     return Experiment(cfg, gm, ctrl, spec, sim_cfg, reference.select(list(signals)), signals, periods)

@@ -60,7 +60,7 @@ def staged_score(ex, theta, stages_s, keep):
     P = ex.expand(jnp.asarray(theta, jnp.float32))
     gm, ctrl, cfg = ex.gm, ex.ctrl, ex.sim_cfg
     rdt = cfg.record_dt
-    skip0 = float(ex.cfg["objective"]["skip_s"])
+    skip0 = float(ex.cfg.objective.skip_s)
 
     def advance(p, c, n):
         c, (tr, _, _) = sim.rollout_advance(gm, ctrl, cfg, p, c, n)
