@@ -128,3 +128,61 @@ def test_with_derives_a_validated_copy():
     with pytest.raises(ConfigError, match="objective.weights.alive must be a finite number"):
         cfg.with_({"objective.weights.alive": "x"})
 
+
+def _write(d, name, text):
+    (d / f"{name}.toml").write_text(text)
+    return d / f"{name}.toml"
+
+
+def test_extends_merges_over_the_parent(tmp_path):
+    _write(tmp_path, "base", 'name = "base"\nduration_s = 4.0\n[sim]\ninit_speed = 0.5\n'
+                             '[objective]\nweights = { alive = 1.0, xcorr = 2.0 }\nskip_s = 1.0\n')
+    _write(tmp_path, "mid", 'extends = "base.toml"\n[sim]\nfall_height = 0.4\n[optimizer]\npopulation = 8\n')
+    leaf = _write(tmp_path, "leaf", 'extends = "mid"\n[objective]\nweights = { distance = 0.1 }\n')
+    cfg = load_config(leaf)
+    assert cfg.name == "leaf"                                         # never inherited
+    assert (cfg.duration_s, cfg.sim.init_speed, cfg.sim.fall_height) == (4.0, 0.5, 0.4)   # tables merge
+    assert cfg.optimizer.population == 8 and cfg.objective.skip_s == 1.0
+    assert cfg.objective.weights == {"distance": 0.1}                 # an open table is replaced
+    assert cfg.sim.record_dt == DEFAULTS["sim"]["record_dt"]
+    text = to_toml(cfg)
+    assert "extends" not in text
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "config.toml").write_text(text)
+    assert load_config(tmp_path / "run" / "config.toml") == cfg       # the run folder's copy is resolved
+
+
+def test_extends_by_shipped_name_and_errors(tmp_path):
+    child = _write(tmp_path, "child", 'extends = "muscle8_walk"\n[optimizer]\npopulation = 12\n')
+    assert load_config(child) == load_config("muscle8_walk", ["optimizer.population=12"]).with_(name="child")
+    _write(tmp_path, "a", 'extends = "b"\n')
+    _write(tmp_path, "b", 'extends = "a.toml"\n')
+    with pytest.raises(ConfigError, match="extends cycle"):
+        load_config(tmp_path / "a.toml")
+    with pytest.raises(ConfigError, match="extends cycle"):
+        load_config(_write(tmp_path, "self", 'extends = "self"\n'))
+    with pytest.raises(ConfigError, match="extends 'nowhere'.*config not found"):
+        load_config(_write(tmp_path, "orphan", 'extends = "nowhere"\n'))
+    with pytest.raises(ConfigError, match="extends must be a config name"):
+        load_config(_write(tmp_path, "num", 'extends = 3\n'))
+    _write(tmp_path, "badparent", '[optimizer]\npopulation = "many"\n')
+    with pytest.raises(ConfigError, match="badparent.toml.*integer"):
+        load_config(_write(tmp_path, "goodchild", 'extends = "badparent"\n'))
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in SWEEPS_DIR.glob("*.toml")
+                                        if "extends" in p.read_text()))
+def test_shipped_child_configs_state_only_what_differs(name):
+    """A shipped file that extends a parent states only keys whose values differ from it."""
+    import tomllib
+    given = tomllib.loads((SWEEPS_DIR / f"{name}.toml").read_text())
+    parent = load_config(given.pop("extends")).to_dict()
+    given.pop("name", None)
+
+    def check(table, ref, prefix):
+        for k, v in table.items():
+            if isinstance(v, dict) and f"{prefix}{k}" not in OPEN_TABLES:
+                check(v, ref[k], f"{prefix}{k}.")
+            else:
+                assert v != ref[k], f"{name}: {prefix}{k} repeats its parent's value"
+    check(given, parent, "")

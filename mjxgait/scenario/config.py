@@ -11,6 +11,12 @@ schedules and objective weights); their consumers validate them.
 read-only mappings. ``cfg.with_(duration_s=1.0)`` (dotted keys: ``cfg.with_({"objective.skip_s":
 0.1})``) is a validated derived copy; ``cfg.to_dict()`` the plain nested dict and
 :func:`to_toml` its TOML (the run folder's ``config.toml``, which loads back equal).
+
+A file may name a parent, ``extends = "muscle8_walk"`` (a name or path, looked up next to
+the file first, then as in :func:`resolve_config_path`). The parent is resolved first
+(chains allowed, cycles rejected); the file's keys override it the way a file overrides the
+defaults: tables merge key by key, an open table given in the file replaces the parent's as
+a whole. ``name`` is never inherited (the file's own ``name``, else its stem).
 """
 from __future__ import annotations
 
@@ -222,6 +228,31 @@ def resolve_config_path(name_or_path: str | Path) -> Path:
     raise ConfigError(f"config not found: {name_or_path} (looked in {', '.join(map(str, cands))})")
 
 
+def _read_chain(path: str | Path, seen: tuple[Path, ...] = ()) -> list[tuple[Path, dict]]:
+    """The file at ``path`` and its ``extends`` ancestors, root first: [(path, table), ...]
+    (each table without its ``extends`` key)."""
+    p = resolve_config_path(path)
+    key = p.resolve()
+    if key in seen:
+        chain = " -> ".join(str(x) for x in seen + (key,))
+        raise ConfigError(f"{p}: extends cycle: {chain}")
+    try:
+        given = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: invalid TOML: {e}") from None
+    parent = given.pop("extends", None)
+    if parent is None:
+        return [(p, given)]
+    if not isinstance(parent, str) or not parent:
+        raise ConfigError(f"{p}: extends must be a config name or path, got {parent!r}")
+    local = [c for c in (p.parent / parent, p.parent / f"{parent}.toml") if c.is_file()]
+    try:
+        target = local[0] if local else resolve_config_path(parent)
+    except ConfigError as e:
+        raise ConfigError(f"{p}: extends {parent!r}: {e}") from None
+    return _read_chain(target, seen + (key,)) + [(p, given)]
+
+
 def _set_dotted(cfg: dict, keys: list[str], val: Any, label: str) -> None:
     """Validate and set ``keys`` (a dotted path) to ``val`` in the resolved dict ``cfg``; a key
     inside an open table merges into it (the table's other keys stay)."""
@@ -247,21 +278,18 @@ def _set_dotted(cfg: dict, keys: list[str], val: Any, label: str) -> None:
 
 
 def load_config(path: str | Path | None = None, overrides: list[str] | tuple = ()) -> "Config":
-    """Defaults <- TOML file (optional) <- ``key=value``
+    """Defaults <- TOML file (optional; its ``extends`` parents first) <- ``key=value``
     overrides, validated, as a :class:`Config`."""
     cfg = copy.deepcopy(DEFAULTS)
     if path is not None:
-        p = resolve_config_path(path)
-        try:
-            given = tomllib.loads(p.read_text())
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"{p}: invalid TOML: {e}") from None
-        try:
-            _walk(DEFAULTS, given, "", cfg)
-        except ConfigError as e:
-            raise ConfigError(f"{p}: {e}") from None
-        if "name" not in given:
-            cfg["name"] = p.stem
+        chain = _read_chain(path)
+        for p, given in chain:
+            try:
+                _walk(DEFAULTS, given, "", cfg)
+            except ConfigError as e:
+                raise ConfigError(f"{p}: {e}") from None
+        leaf, given = chain[-1]
+        cfg["name"] = given.get("name", leaf.stem)
     for text in overrides:
         keys, val = parse_override(text)
         _set_dotted(cfg, keys, val, f"--set {text}")
