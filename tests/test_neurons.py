@@ -137,7 +137,7 @@ def test_coupled_hip1_flexors_settle_anti_phase():
 
 def test_literal_coupling_is_phase_neutral():
     """The printed Eq. 2.8 coupling does not pull a 90-deg offset to anti-phase (why we
-    default to gated_v, see neurons.py)."""
+    default to gated_v, see docs/design-notes.md)."""
     _, (ys, _) = _run28(50.0, 60.0, jnp.array([[0.0, 0.0], [1.0, -1.0]]),
                         jnp.array([[4.24, -4.24], [0.0, 0.0]]), coupling="literal")
     assert corr(np.asarray(ys)[-2000:, 0, 0], np.asarray(ys)[-2000:, 1, 0]) > -0.5

@@ -30,8 +30,7 @@ reflex = 90.
 Thesis ambiguities and our choices:
   * single_joint RG: sigma_f = 3, W_o = 0.2 (the Eq. 2.7 constants of §2.3.2) instead of the
     sigma_f = 30, W_o = 0.1 printed in §5.1: only the former reproduce §5.1's own Eq. 5.1
-    (within 0.3 % for 0.1-2 Hz; the printed pair is 6.4 % slow at sigma_s = 21 and has no
-    oscillation below 0.14 Hz). tau_m, tau_s, A_f, eps, sigma_s are §5.1's.
+    (measurements: docs/design-notes.md). tau_m, tau_s, A_f, eps, sigma_s are §5.1's.
   * ``i_inj P`` (Table B.1/B.2) = phase [rad] of each CPG's injected sine (the values
     0.975 ... 5.71 lie in [0, 2 pi); "RG neurons have the same initial frequency, but
     different initial phase", §5.3); the left leg adds pi. i_inj is off unless the MLR sets it.
@@ -206,11 +205,9 @@ def _arch_single_joint():
                              ("pf.theta", 0.0), ("mn.alpha", 20.0), ("mn.theta", 0.25),
                              ("mn.w_pf", 1.0), ("mn.w_pe", 1.0), ("mn.w_angle", 1.0),
                              ("sn_angle.alpha", 20.0), ("sn_angle.theta0", 0.2))),)
-    # §5.1: eps 0.1, tau_m 0.5, tau_s 10, A_f 1, sigma_s 75 (0.6 Hz). sigma_f and W_o: §5.1 prints
-    # sigma_f 30, W_o 0.1, but with those Eq. 2.7 misses its own Eq. 5.1 (6.4 % slow at sigma_s 21)
-    # and stops oscillating below 0.14 Hz (§5.1 claims [0.1; 2] Hz). The Eq. 2.7 constants of
-    # §2.3.2 (sigma_f 3, W_o 0.2) reproduce Eq. 5.1 to 0.3 % over 0.1-2 Hz (fit 197.4 f^2 + 3.6),
-    # so we take them as the ones Eq. 5.1 was measured with (see neurons.py, "Frequency law").
+    # §5.1: eps 0.1, tau_m 0.5, tau_s 10, A_f 1, sigma_s 75 (0.6 Hz). sigma_f and W_o: the
+    # Eq. 2.7 constants of §2.3.2 (sigma_f 3, W_o 0.2), not §5.1's printed 30 / 0.1: only they
+    # reproduce Eq. 5.1 (docs/design-notes.md, "Frequency law").
     common = dict(tau_m=0.5, tau_s=10.0, sigma_f=3.0, A_f=1.0, eps=0.1, sigma_s=75.0, W_o=0.2)
     return cpgs, common, {m: (1.0 if m in ("iliopsoas", "glut_max") else 0.0) for m in MUSCLES_PER_LEG}
 

@@ -17,41 +17,21 @@ State (:class:`RGState`, every field (..., 2)): V, y, dsig (the Hebbian offset o
 sigma_s = sigma_s_MLR(t) + dsig, so an MLR schedule sets sigma_s directly, as in §5.1/§5.2,
 while the learning rule adds to it), A_f, eps.
 
-Integrator: classical RK4 at the control tick (:func:`rk4`). With the single-joint
-constants (below) RK4 at dt = 5 and 10 ms gives the same frequency as RK4 at 1 ms to
-< 0.01 % for sigma_s in [21, 200]; explicit and semi-implicit Euler shift it by 0.2 % at
-5 ms and 0.4-0.5 % at 10 ms. With the stiff sigma_f = 30 (the value printed in §5.1,
-|lambda dt| ~ 0.3 << 2.8 at 5 ms) RK4 is equally exact. RK4 costs 4 derivative calls of
-~30 flops per half-centre, which is negligible next to the MJX step.
+Integrator: classical RK4 at the control tick (:func:`rk4`); its accuracy at 5 and 10 ms
+against 1 ms, and Euler's, are in ``docs/design-notes.md``.
 
-Frequency law (§5.1, Eq. 5.1 sigma_s = 198.5 f^2 + 3.5, stated for [0.1; 2] Hz). §5.1 says
-Eq. 2.7 with eps 0.1, tau_m 0.5, tau_s 10, A_f 1, sigma_f 30, W_o 0.1; with that sigma_f/W_o
-Eq. 2.7 as printed runs 6.4 % slow at sigma_s = 21 (fit 197.3 f^2 + 5.75), does not
-oscillate below sigma_s ~ 9 (0.14 Hz); no integrator, frequency measure (zero crossings
-of V or y, FFT) or run length fixes it, and only couplings other than the printed
-``-W_o V_other`` in dV (excitatory +W_o, or W_o inserted in the Eq. 2.4 form) get within 5 %.
-The Eq. 2.7 constants printed in §2.3.2 (sigma_f 3, W_o 0.2; tau_m, tau_s, A_f as in §5.1)
-reproduce Eq. 5.1: measured (RK4 5 ms, 40 s) sigma_s 21/30/50/75/100/150/200 ->
--0.07/+0.01/+0.10/+0.16/+0.19/+0.22/+0.23 % from Eq. 5.1, fit 197.4 f^2 + 3.6 over
-0.1-2 Hz (within 0.3 % for sigma_s 10-800, 0.7 % at 8, 3.3 % at 6 = 0.11 Hz), oscillating
-down to 0.095 Hz (sigma_s = 5); among W_o in 0..0.3 at sigma_f 3 the printed 0.2 is the
-best match. We therefore read Eq. 5.1 as measured with those, and the single-joint
-architecture uses sigma_f 3, W_o 0.2 (:mod:`mjxgait.spinal.network`). The slope 198.5 ~
-4 pi^2 tau_m tau_s (= 197.4): for |sigma_f V / A_f| >> 1 the neuron is a damped linear
-oscillator of stiffness (1 + sigma_s) / (tau_m tau_s).
+Frequency law (§5.1, Eq. 5.1 sigma_s = 198.5 f^2 + 3.5, [0.1; 2] Hz): Eq. 2.7 reproduces
+it with the constants of §2.3.2 (sigma_f 3, W_o 0.2; tau_m 0.5, tau_s 10, A_f 1 as in §5.1),
+not with the sigma_f 30, W_o 0.1 printed in §5.1; the single-joint architecture uses the
+former (:mod:`mjxgait.spinal.network`). Measurements: ``docs/design-notes.md``.
 
-Coupling terms of Eq. 2.8 (ambiguity resolved). As printed, the inhibition of a half-centre
-is ``-W_i y_self / (1 + exp(-rho_i y_other))``: it rescales the neuron's own velocity and,
-with rho = 0.1, is phase-neutral — measured: two half-centres (or two legs) started 90 deg
-apart stay near 90 deg for 120 s, so nothing pulls the pair into anti-phase once sensory
-input or noise shifts it; worse, W_c slows only the flexor, so with W_c > 0 a pair started
-in exact anti-phase drifts (corr(y_F, y_E) = -0.42 after 15 s, §2.3.2 constants). We
-therefore default to ``coupling="gated_v"``:
-``-W_i V_other * 2 / (1 + exp(-rho_i y_other))`` (and the same with W_c, rho_c and the
-contralateral flexor for W_c), which keeps the sigmoid gate of Eq. 2.8 and reduces to
-Eq. 2.7's ``-W_o V_other`` for rho -> 0. Measured with the §2.3.2 constants: half-centres
-settle at corr(y_F, y_E) < -0.9 and the two legs' flexors at corr < -0.95 (measured
--0.98) within 60 s from 90 deg or near in-phase starts. ``coupling="literal"`` keeps the printed form.
+Coupling terms of Eq. 2.8 (``coupling``):
+  ``"literal"``: the printed ``-W_i y_self / (1 + exp(-rho_i y_other))`` (and the same with
+  W_c, rho_c for the contralateral flexor);
+  ``"gated_v"`` (default): ``-W_i V_other * 2 / (1 + exp(-rho_i y_other))`` (likewise with
+  W_c), which keeps the sigmoid gate of Eq. 2.8 and reduces to Eq. 2.7's ``-W_o V_other``
+  for rho -> 0. The printed form is phase-neutral and lets W_c detune the flexor; why and
+  what was measured: ``docs/design-notes.md``.
 
 NaN guards: square roots take ``max(eps, .)``, ``|r| = sqrt(V^2 + y^2 + eps)``,
 ``A_f >= A_F_MIN`` in every division and after every step; eps is clipped to [0, 10]

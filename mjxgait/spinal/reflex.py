@@ -134,10 +134,8 @@ _KEY_INDEX = {k: i for i, k in enumerate(PARAM_KEYS)}
 
 
 #: upper bound of ``m5.ta_length`` for the reflexes alone (standing, :class:`ReflexController`):
-#: with rigid tendons the soleus sits on its force-length plateau, so M1 gives the ankle no
-#: stiffness (29.5 N m/rad per leg at full activation against m g h / 2 = 336 needed) and TA
-#: length is the only ankle-angle feedback of quiet stance; ~28 G_TA N m/rad per leg
-#: (docs/gallery.md, "§5.5 balance on gait2d_walk"). The CPG networks keep the table's 5.
+#: TA length is the only ankle-angle feedback of quiet stance with rigid tendons (why and the
+#: ankle stiffnesses: docs/design-notes.md). The CPG networks keep the table's 5.
 STANDING_TA_LENGTH_MAX = 50.0
 
 
