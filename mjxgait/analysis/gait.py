@@ -37,11 +37,13 @@ and :mod:`mjxgait.analysis.gait_summary`; they are re-exported here (``gait_meas
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
+from mjxgait.core.types import Trajectory
 from mjxgait.analysis.gait_events import foot_events, hysteresis, stance_mask  # noqa: F401 (re-export)
 from mjxgait.analysis.gait_measures import (LEG_LENGTH_M, GaitMeasures, gait_measures,  # noqa: F401
                             measures_from_trajectory, reference_curves)
@@ -93,12 +95,12 @@ def first_k(e: jax.Array, k: int) -> jax.Array:
         jnp.arange(n, dtype=jnp.int32), mode="drop")
 
 
-def _rise(c):
+def _rise(c: jax.Array) -> jax.Array:
     """c (T, ...) bool -> (T, ...) True where c becomes True along time (never at sample 0)."""
     return jnp.concatenate([jnp.zeros_like(c[:1]), c[1:] & ~c[:-1]], axis=0)
 
 
-def _morph(c, h, erode):
+def _morph(c: jax.Array, h: int, erode: bool) -> jax.Array:
     """Binary erosion/dilation of c (T, n) along time with a (2h+1)-sample window
     (edge-replicated), fixed shape."""
     T = c.shape[0]
@@ -108,7 +110,7 @@ def _morph(c, h, erode):
     return cnt == 2 * h + 1 if erode else cnt > 0
 
 
-def debounce(c, h: int):
+def debounce(c: jax.Array, h: int) -> jax.Array:
     """Remove contact gaps and blips shorter than about 2h+1 samples (closing, then opening);
     edges of longer segments are kept exactly. Closing comes first so that a touch-down
     bounce (touch, short lift, stance) counts as one contact from the first touch; blips
@@ -119,15 +121,20 @@ def debounce(c, h: int):
     return _morph(_morph(c, h, True), h, False)     # opening: drop short blips
 
 
-def _leg_geometry(joint_angle, trunk_angle, thigh, shank):
-    """-> ankle x rel. hip (T, 2) [m] and shank angle from vertical (T, 2) [rad], [r, l]."""
+def _leg_geometry(joint_angle: jax.Array, trunk_angle: jax.Array, thigh: float,
+                  shank: float) -> tuple[jax.Array, jax.Array]:
+    """joint_angle (T, 6) [rad], trunk_angle (T,) [rad], thigh/shank [m] -> ankle x rel. hip (T, 2) [m] and shank angle from vertical (T, 2) [rad], [r, l]."""
     hip, knee = joint_angle[:, jnp.array([0, 3])], joint_angle[:, jnp.array([1, 4])]
     th = hip - trunk_angle[:, None]
     sh = th + knee
     return thigh * jnp.sin(th) + shank * jnp.sin(sh), sh
 
 
-def _events_one(grf_heel, grf_toe, joint_angle, trunk_angle, alive, threshold, k, thigh, shank, h):
+def _events_one(grf_heel: jax.Array, grf_toe: jax.Array, joint_angle: jax.Array, trunk_angle: jax.Array,
+                alive: jax.Array, threshold: float, k: int, thigh: float, shank: float,
+                h: int) -> tuple[jax.Array, jax.Array]:
+    """One candidate: grf_heel/grf_toe (T, 2) [BW], joint_angle (T, 6), trunk_angle (T,),
+    alive (T,) -> (first k sample indices of each event (10, k), event counts (10,))."""
     contact = debounce((grf_heel + grf_toe) > threshold, h)            # (T, 2)
     heel, toe = debounce(grf_heel > threshold, h), debounce(grf_toe > threshold, h)
     ax, sh = _leg_geometry(joint_angle, trunk_angle, thigh, shank)
@@ -150,7 +157,8 @@ def _events_one(grf_heel, grf_toe, joint_angle, trunk_angle, alive, threshold, k
     return jax.vmap(lambda x: first_k(x, k))(e), jnp.sum(e, -1)
 
 
-def gait_events(grf_heel, grf_toe, joint_angle, trunk_angle, alive, dt: float, *,
+def gait_events(grf_heel: ArrayLike, grf_toe: ArrayLike, joint_angle: ArrayLike, trunk_angle: ArrayLike,
+                alive: ArrayLike, dt: float, *,
                 threshold: float = 0.02, max_events: int = 32, t_start: float | None = None,
                 thigh: float = THIGH_M, shank: float = SHANK_M, debounce_s: float = 0.0) -> GaitEvents:
     """The 10 events of §4.1 for a batch; shapes in the module doc. ``threshold`` [BW] is
@@ -168,7 +176,7 @@ def gait_events(grf_heel, grf_toe, joint_angle, trunk_angle, alive, dt: float, *
     return GaitEvents(idx, jnp.where(valid, t_start + idx * dt, jnp.inf), valid, cnt)
 
 
-def _time_grid(traj, dt, t_start):
+def _time_grid(traj: Trajectory, dt: float | None, t_start: float | None) -> tuple[float, float]:
     """dt and t_start from ``traj.t`` unless given (pass them explicitly under jit)."""
     if dt is None or t_start is None:
         t = traj.t if traj.t.ndim == 1 else traj.t[0]
@@ -177,15 +185,15 @@ def _time_grid(traj, dt, t_start):
     return float(dt), float(t_start)
 
 
-def events_from_trajectory(traj, dt: float | None = None, t_start: float | None = None,
-                           **kw) -> GaitEvents:
+def events_from_trajectory(traj: Trajectory, dt: float | None = None, t_start: float | None = None,
+                           **kw: Any) -> GaitEvents:
     """:func:`gait_events` on a batched ``Trajectory``."""
     dt, t_start = _time_grid(traj, dt, t_start)
     return gait_events(traj.grf_heel, traj.grf_toe, traj.joint_angle, traj.trunk_angle,
                        traj.alive, dt, t_start=t_start, **kw)
 
 
-def distance_before_fall(pelvis_x, alive):
+def distance_before_fall(pelvis_x: jax.Array, alive: ArrayLike) -> tuple[jax.Array, jax.Array]:
     """pelvis_x, alive (B, T) -> (distance [m] from sample 0 to the last alive sample
     (0 if never alive), index of the last alive sample (-1 if none))."""
     alive = jnp.asarray(alive, bool)
@@ -197,15 +205,19 @@ def distance_before_fall(pelvis_x, alive):
     return jnp.where(jnp.isfinite(d), d, 0.0), jnp.where(any_alive, last, -1)
 
 
-def _masked_mean(x, m, axis=-1):
+def _masked_mean(x: jax.Array, m: jax.Array, axis: int = -1) -> jax.Array:
+    """Mean of x where m along ``axis``; NaN where m has no True."""
     n = jnp.sum(m, axis)
     return jnp.where(n > 0, jnp.sum(jnp.where(m, x, 0.0), axis) / jnp.maximum(n, 1), jnp.nan)
 
 
-def gait_parameters(ev: GaitEvents, grf_heel, grf_toe, pelvis_pos, alive, dt: float, *,
+def gait_parameters(ev: GaitEvents, grf_heel: jax.Array, grf_toe: jax.Array, pelvis_pos: jax.Array,
+                    alive: ArrayLike, dt: float, *,
                     skip_s: float = 0.0, threshold: float = 0.02,
                     t_start: float | None = None) -> GaitParams:
-    """Stride statistics from consecutive right ICs (both at t >= skip_s) -> GaitParams."""
+    """Stride statistics from consecutive right ICs (both at t >= skip_s) -> GaitParams.
+    ev from :func:`gait_events`; grf_heel/grf_toe (B, T, 2) [BW], pelvis_pos (B, T, 2) [m],
+    alive (B, T); dt, skip_s, t_start [s]; threshold [BW]."""
     t_start = dt if t_start is None else t_start
     alive = jnp.asarray(alive, bool)
     B, T = alive.shape
@@ -241,17 +253,18 @@ def gait_parameters(ev: GaitEvents, grf_heel, grf_toe, pelvis_pos, alive, dt: fl
 
 
 @partial(jax.jit, static_argnames=("dt", "t_start", "skip_s", "threshold", "max_events", "debounce_s"))
-def _analyse(grf_heel, grf_toe, joint_angle, trunk_angle, pelvis_pos, alive, *, dt, t_start,
-             skip_s, threshold, max_events, debounce_s):
+def _analyse(grf_heel: jax.Array, grf_toe: jax.Array, joint_angle: jax.Array, trunk_angle: jax.Array,
+             pelvis_pos: jax.Array, alive: jax.Array, *, dt: float, t_start: float, skip_s: float,
+             threshold: float, max_events: int, debounce_s: float) -> tuple[GaitEvents, GaitParams]:
     ev = gait_events(grf_heel, grf_toe, joint_angle, trunk_angle, alive, dt, threshold=threshold,
                      max_events=max_events, t_start=t_start, debounce_s=debounce_s)
     return ev, gait_parameters(ev, grf_heel, grf_toe, pelvis_pos, alive, dt, skip_s=skip_s,
                                threshold=threshold, t_start=t_start)
 
 
-def analyse_trajectory(traj, *, skip_s: float = 0.0, threshold: float = 0.02, max_events: int = 32,
-                       dt: float | None = None, t_start: float | None = None,
-                       debounce_s: float = 0.0):
+def analyse_trajectory(traj: Trajectory, *, skip_s: float = 0.0, threshold: float = 0.02,
+                       max_events: int = 32, dt: float | None = None, t_start: float | None = None,
+                       debounce_s: float = 0.0) -> tuple[GaitEvents, GaitParams]:
     """Events and parameters of a batched ``Trajectory`` -> (GaitEvents, GaitParams).
     Jitted (static dt, t_start, skip_s, threshold, max_events); pass ``dt`` and ``t_start``
     explicitly when calling it inside your own jit."""

@@ -33,9 +33,11 @@ hs_corr        mean Pearson r of the hip, knee, ankle and vGRF cycles against th
 """
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
-from mjxgait.core.types import JOINT_NAMES
+from mjxgait.core.types import JOINT_NAMES, Trajectory
 
 COST_TERMS = ("speed_band", "effort", "grf_excess", "limit", "trunk")
 EVENT_TERMS = ("stance", "hs_corr")
@@ -44,36 +46,38 @@ STANCE_TARGET, DOUBLE_SUPPORT_TARGET = 0.61, 0.22
 LIMIT_JOINTS = ("knee_r", "ankle_r", "knee_l", "ankle_l")
 
 
-def sample_mask(traj, skip_s: float, dt: float) -> jnp.ndarray:
+def sample_mask(traj: Trajectory, skip_s: float, dt: float) -> jax.Array:
     """(B, T) float mask of alive samples at or after ``skip_s`` (sample i at t = (i+1) dt)."""
     t = dt * (1 + jnp.arange(traj.alive.shape[-1], dtype=jnp.float32))
     return (traj.alive & (t >= skip_s)).astype(jnp.float32)
 
 
-def masked_mean(x, m):
-    """Masked mean over the last axis; 0 where nothing is masked in."""
+def masked_mean(x: jax.Array, m: jax.Array) -> jax.Array:
+    """Masked mean over the last axis: x, m (..., T) -> (...,); 0 where nothing is masked
+    in; non-finite x count as 0."""
     x = jnp.where(jnp.isfinite(x), x, 0.0)
     return jnp.sum(x * m, -1) / jnp.maximum(jnp.sum(m, -1), 1.0)
 
 
-def speed_band(speed, lo: float = 1.1, hi: float = 1.4) -> jnp.ndarray:
+def speed_band(speed: ArrayLike, lo: float = 1.1, hi: float = 1.4) -> jax.Array:
     """(B,) -(relu(lo - v) + relu(v - hi)) [m/s]."""
     return -(jnp.maximum(lo - speed, 0.0) + jnp.maximum(speed - hi, 0.0))
 
 
-def effort(traj, m) -> jnp.ndarray:
+def effort(traj: Trajectory, m: jax.Array) -> jax.Array:
     """(B,) -mean activation^3 over masked samples and all muscles."""
     a = jnp.clip(traj.activation, 0.0, 1.0)
     return -masked_mean(jnp.mean(a ** 3, -1), m)
 
 
-def grf_excess(traj, m, threshold: float = 1.5) -> jnp.ndarray:
+def grf_excess(traj: Trajectory, m: jax.Array, threshold: float = 1.5) -> jax.Array:
     """(B,) -mean over masked samples of sum over feet relu(vGRF_foot - threshold) [BW]."""
     g = traj.grf_heel + traj.grf_toe                                         # (B, T, 2)
     return -masked_mean(jnp.sum(jnp.maximum(g - threshold, 0.0), -1), m)
 
 
-def limit_engagement(traj, m, joint_range, margin: float = 0.035) -> jnp.ndarray:
+def limit_engagement(traj: Trajectory, m: jax.Array, joint_range: ArrayLike,
+                     margin: float = 0.035) -> jax.Array:
     """(B,) -mean limit engagement of :data:`LIMIT_JOINTS` (see module table).
 
     joint_range: (6, 2) [rad] lower/upper limits in JOINT_NAMES order (from the model's
@@ -87,15 +91,16 @@ def limit_engagement(traj, m, joint_range, margin: float = 0.035) -> jnp.ndarray
     return -masked_mean(jnp.mean(hi + lo, -1), m)
 
 
-def trunk_rms(traj, m, target: float = 0.0) -> jnp.ndarray:
+def trunk_rms(traj: Trajectory, m: jax.Array, target: float = 0.0) -> jax.Array:
     """(B,) -RMS of trunk_angle - target over masked samples [rad]."""
     return -jnp.sqrt(masked_mean((traj.trunk_angle - target) ** 2, m))
 
 
-def cost_terms(traj, *, speed, skip_s: float, dt: float, joint_range=None,
-               speed_lo: float = 1.1, speed_hi: float = 1.4, grf_threshold: float = 1.5,
-               trunk_target: float = 0.0) -> dict:
-    """All :data:`COST_TERMS` as a dict of (B,) arrays (``limit`` only with ``joint_range``)."""
+def cost_terms(traj: Trajectory, *, speed: ArrayLike, skip_s: float, dt: float,
+               joint_range: ArrayLike | None = None, speed_lo: float = 1.1, speed_hi: float = 1.4,
+               grf_threshold: float = 1.5, trunk_target: float = 0.0) -> dict[str, jax.Array]:
+    """All :data:`COST_TERMS` as a dict of (B,) arrays (``limit`` only with ``joint_range``
+    (6, 2) [rad]); speed (B,) [m/s], skip_s and dt [s]."""
     m = sample_mask(traj, skip_s, dt)
     out = {"speed_band": speed_band(speed, speed_lo, speed_hi), "effort": effort(traj, m),
            "grf_excess": grf_excess(traj, m, grf_threshold),
@@ -105,11 +110,11 @@ def cost_terms(traj, *, speed, skip_s: float, dt: float, joint_range=None,
     return out
 
 
-def _nan_to(x, v):
+def _nan_to(x: jax.Array, v: float) -> jax.Array:
     return jnp.where(jnp.isfinite(x), x, v)
 
 
-def event_terms(traj, ref_curves, *, skip_s: float, dt: float) -> dict:
+def event_terms(traj: Trajectory, ref_curves: ArrayLike, *, skip_s: float, dt: float) -> dict[str, jax.Array]:
     """:data:`EVENT_TERMS` as (B,) arrays from :func:`mjxgait.analysis.gait_measures.gait_measures`.
 
     ref_curves: (4, n_ref) right hip, knee, ankle [rad] and vGRF [BW] of the reference

@@ -23,9 +23,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
 
 
-def hysteresis(f: jax.Array, on: float, off: float) -> jax.Array:
+def hysteresis(f: ArrayLike, on: float, off: float) -> jax.Array:
     """Schmitt trigger along time: f (T,) -> loaded (T,) bool; starts unloaded unless
     f[0] > on; turns on when f > on, off when f < off (off <= on)."""
     def step(s, x):
@@ -34,7 +35,7 @@ def hysteresis(f: jax.Array, on: float, off: float) -> jax.Array:
     return jax.lax.scan(step, jnp.asarray(False), f)[1]
 
 
-def run_lengths(c: jax.Array):
+def run_lengths(c: jax.Array) -> tuple[jax.Array, jax.Array]:
     """c (T,) bool -> (length of the run each sample belongs to (T,) int32, interior (T,)
     bool: the run touches neither end of the record)."""
     T = c.shape[0]
@@ -72,7 +73,7 @@ def first_k(e: jax.Array, k: int) -> jax.Array:
 
 def stance_mask(f: jax.Array, dt: float, *, on: float = 0.05, off: float = 0.02,
                 bounce_s: float = 0.05, min_load_s: float = 0.06,
-                min_swing_s: float = 0.2):
+                min_swing_s: float = 0.2) -> tuple[jax.Array, jax.Array]:
     """One foot's force f (T,) [BW] -> (loaded (T,), stance (T,)) bool (module doc)."""
     n = lambda s: int(round(s / dt))  # noqa: E731 - durations in samples (static)
     loaded = hysteresis(f, on, off)
@@ -83,7 +84,7 @@ def stance_mask(f: jax.Array, dt: float, *, on: float = 0.05, off: float = 0.02,
 
 
 def foot_events(f: jax.Array, alive: jax.Array, dt: float, k: int, *, min_swing_s: float = 0.2,
-                **kw):
+                **kw: float) -> dict[str, jax.Array]:
     """One foot: f (T,) [BW], alive (T,) bool -> dict of (T,) masks ``loaded``, ``stance``
     and (k,) int32 sample indices ``hs`` / ``to`` (T where absent) of heel strikes and
     toe-offs; ``hs`` only where the foot was seen unloaded >= min_swing_s before and the
@@ -108,11 +109,11 @@ def raw_onsets(f: jax.Array, threshold: float = 1e-3) -> jax.Array:
     return rise(f > threshold)
 
 
-def cycle_sample(x: jax.Array, i0: jax.Array, i1: jax.Array, n: int, closed: bool = False):
+def cycle_sample(x: jax.Array, i0: ArrayLike, i1: ArrayLike, n: int, closed: bool = False) -> jax.Array:
     """Time-normalise x (T, ...) between fractional sample indices i0 -> i1 (scalars) onto
     n points: phases arange(n)/n (periodic cycle, ``closed`` False, e.g. heel strike to
     the next heel strike) or linspace(0, 1, n) (``closed`` True, e.g. a stance from heel
-    strike to toe-off). Linear interpolation, indices clipped to the record."""
+    strike to toe-off). Linear interpolation, indices clipped to the record -> (n, ...)."""
     T = x.shape[0]
     u = jnp.linspace(0.0, 1.0, n) if closed else jnp.arange(n) / n
     pos = jnp.clip(i0 + u * (i1 - i0), 0.0, T - 1.0)

@@ -36,11 +36,15 @@ Conventions:
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
+
+from mjxgait.analysis.reference import Reference, load_default_reference
+from mjxgait.core.types import Trajectory
 
 from mjxgait.analysis.gait_events import cycle_sample, foot_events, hysteresis, raw_onsets
 
@@ -105,24 +109,29 @@ class GaitMeasures(NamedTuple):
     to: jax.Array
 
 
-def _mmean(x, m, axis=-1):
+def _mmean(x: jax.Array, m: jax.Array, axis: int = -1) -> jax.Array:
+    """Mean of x where m along ``axis``; NaN where m has no True."""
     n = jnp.sum(m, axis)
     return jnp.where(n > 0, jnp.sum(jnp.where(m, x, 0.0), axis) / jnp.maximum(n, 1), jnp.nan)
 
 
-def _frac(c, w):
+def _frac(c: jax.Array, w: jax.Array) -> jax.Array:
+    """Fraction of the window w (bool) where c holds; NaN for an empty window."""
     return _mmean(c.astype(jnp.float32), w)
 
 
-def _pearson_crms(x, y):
+def _pearson_crms(x: jax.Array, y: jax.Array) -> tuple[jax.Array, jax.Array]:
     """x, y (..., n) -> (Pearson r, centred RMS) along the last axis."""
     xc, yc = x - x.mean(-1, keepdims=True), y - y.mean(-1, keepdims=True)
     r = jnp.sum(xc * yc, -1) / jnp.sqrt(jnp.sum(xc ** 2, -1) * jnp.sum(yc ** 2, -1) + 1e-30)
     return r, jnp.sqrt(jnp.mean((xc - yc) ** 2, -1))
 
 
-def _one(heel, toe, q, trunk, px, alive, ref, *, dt, t_start, skip_s, leg_length, k, raw_threshold,
-         ev_kw):
+def _one(heel: jax.Array, toe: jax.Array, q: jax.Array, trunk: jax.Array, px: jax.Array, alive: jax.Array,
+         ref: jax.Array, *, dt: float, t_start: float, skip_s: float, leg_length: float, k: int,
+         raw_threshold: float, ev_kw: dict[str, float]) -> GaitMeasures:
+    """One candidate: heel/toe (T, 2) [BW], q (T, 6) [rad], trunk (T,) [rad], px (T, 2) [m],
+    alive (T,), ref (4, n_ref) -> its GaitMeasures (no batch axis)."""
     T = heel.shape[0]
     alive = jnp.cumsum(~jnp.asarray(alive, bool)) == 0               # alive so far
     f = heel + toe                                                    # (T, 2)
@@ -209,7 +218,8 @@ def _one(heel, toe, q, trunk, px, alive, ref, *, dt, t_start, skip_s, leg_length
 @partial(jax.jit, static_argnames=("dt", "t_start", "skip_s", "leg_length", "max_events",
                                    "raw_threshold", "on", "off", "bounce_s", "min_load_s",
                                    "min_swing_s"))
-def gait_measures(grf_heel, grf_toe, joint_angle, trunk_angle, pelvis_pos, alive, ref, *,
+def gait_measures(grf_heel: jax.Array, grf_toe: jax.Array, joint_angle: jax.Array, trunk_angle: jax.Array,
+                  pelvis_pos: jax.Array, alive: jax.Array, ref: jax.Array, *,
                   dt: float, t_start: float, skip_s: float = 0.0, leg_length: float = LEG_LENGTH_M,
                   max_events: int = 48, raw_threshold: float = 1e-3, on: float = 0.05,
                   off: float = 0.02, bounce_s: float = 0.05, min_load_s: float = 0.06,
@@ -225,17 +235,17 @@ def gait_measures(grf_heel, grf_toe, joint_angle, trunk_angle, pelvis_pos, alive
                                                     pelvis_pos, alive)
 
 
-def reference_curves(ref) -> np.ndarray:
+def reference_curves(ref: Reference) -> np.ndarray:
     """``Reference`` -> (4, n_ref) right hip, knee, ankle [rad], vGRF [BW] (phase 0 = IC)."""
     return np.asarray(ref.select(REF_SIGNALS).mean, np.float32)
 
 
-def measures_from_trajectory(traj, ref=None, *, dt: float | None = None, t_start: float | None = None,
-                             **kw) -> GaitMeasures:
+def measures_from_trajectory(traj: Trajectory, ref: Reference | ArrayLike | None = None, *,
+                             dt: float | None = None, t_start: float | None = None,
+                             **kw: Any) -> GaitMeasures:
     """:func:`gait_measures` on a batched ``Trajectory``; ``ref`` a ``Reference`` or
     (4, n_ref) array (default: the shipped reference). dt / t_start from ``traj.t``."""
     if ref is None:
-        from mjxgait.analysis.reference import load_default_reference
         ref = load_default_reference()
     curves = ref if isinstance(ref, (np.ndarray, jax.Array)) else reference_curves(ref)
     t = np.asarray(traj.t)

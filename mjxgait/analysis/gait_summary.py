@@ -8,10 +8,15 @@ lists ordered [right, left]); :func:`acceptance` checks it against human-walking
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import mujoco
 import numpy as np
+from jax.typing import ArrayLike
 
 from mjxgait.analysis.gait_measures import LEG_LENGTH_M, GaitMeasures, measures_from_trajectory
+from mjxgait.analysis.reference import Reference
+from mjxgait.core.types import Trajectory
 
 JOINTS = ("hip", "knee", "ankle")
 SIDES = ("r", "l")
@@ -41,10 +46,9 @@ BANDS: dict[str, tuple[str, tuple[float | None, float | None]]] = {
 }
 
 
-def leg_length_m(mj_model) -> float:
+def leg_length_m(mj_model: mujoco.MjModel) -> float:
     """Hip-joint height above the lowest point of the foot contact spheres with every
     joint at 0 (straight leg), from a MuJoCo model of gait2d [m]."""
-    import mujoco
     d = mujoco.MjData(mj_model)
     d.qpos[:] = 0.0
     mujoco.mj_forward(mj_model, d)
@@ -54,7 +58,7 @@ def leg_length_m(mj_model) -> float:
     return float(d.xanchor[hip][2] - low)
 
 
-def _num(x, nd: int):
+def _num(x: ArrayLike, nd: int) -> float | list | None:
     """Scalar/array -> rounded float / nested list, NaN and inf -> None."""
     a = np.asarray(x, np.float64)
     if a.ndim:
@@ -63,7 +67,7 @@ def _num(x, nd: int):
     return round(v, nd) if math.isfinite(v) else None
 
 
-def gait_dict(m: GaitMeasures, *, fell: bool | None = None) -> dict:
+def gait_dict(m: GaitMeasures, *, fell: bool | None = None) -> dict[str, Any]:
     """One candidate's measures (numpy leaves, no batch axis) -> JSON-ready dict."""
     g = {k: np.asarray(v) for k, v in m._asdict().items()}
     peaks = g["grf_peaks_bw"]                                    # (2, 3)
@@ -104,13 +108,13 @@ def gait_dict(m: GaitMeasures, *, fell: bool | None = None) -> dict:
     return d
 
 
-def _get(d: dict, key: str):
+def _get(d: dict, key: str) -> Any:
     for part in key.split("."):
         d = d[part]
     return d
 
 
-def acceptance(measures: dict) -> dict:
+def acceptance(measures: dict[str, Any]) -> dict[str, Any]:
     """Check a :func:`gait_dict` against :data:`BANDS` -> {item: {value, band, pass}} plus
     ``no_fall`` (if ``fell`` is known) and ``all_pass``. A per-foot list passes only if
     every entry is inside the band; a missing value (None) fails."""
@@ -127,9 +131,10 @@ def acceptance(measures: dict) -> dict:
     return out
 
 
-def summarise_gait(traj, ref=None, *, skip_s: float = 0.0, dt: float | None = None,
-                   leg_length: float = LEG_LENGTH_M, index: int = 0, with_measures: bool = False,
-                   **kw):
+def summarise_gait(traj: Trajectory, ref: Reference | ArrayLike | None = None, *, skip_s: float = 0.0,
+                   dt: float | None = None, leg_length: float = LEG_LENGTH_M, index: int = 0,
+                   with_measures: bool = False,
+                   **kw: Any) -> dict[str, Any] | tuple[dict[str, Any], GaitMeasures]:
     """Batched ``Trajectory`` -> ``gait`` dict of candidate ``index`` with ``acceptance``
     (and that candidate's numpy ``GaitMeasures`` too if ``with_measures``)."""
     m = measures_from_trajectory(traj, ref, dt=dt, skip_s=skip_s, leg_length=leg_length, **kw)

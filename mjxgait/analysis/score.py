@@ -24,11 +24,17 @@ the batch is processed in chunks of ``chunk_size`` with ``lax.map`` to bound mem
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.typing import ArrayLike
+
+from mjxgait.analysis.reference import Reference
+
+RefLike = Reference | ArrayLike     # a Reference or its mean cycle (S, n_ref)
 
 _EPS = 1e-8
 
@@ -45,8 +51,8 @@ class XcorrResult(NamedTuple):
     per_signal: jax.Array
 
 
-def _as_array(reference):
-    from mjxgait.analysis.reference import Reference
+def _as_array(reference: RefLike) -> jax.Array:
+    """A ``Reference`` or array (S, n_ref) -> float32 (S, n_ref)."""
     if isinstance(reference, Reference):
         reference = reference.mean
     return jnp.asarray(reference, jnp.float32)
@@ -63,7 +69,8 @@ def periodic_lookup(ref: jax.Array, phase: jax.Array) -> jax.Array:
     return ref[:, i0] * (1 - f) + ref[:, (i0 + 1) % n] * f
 
 
-def _normalise(x: jax.Array, axis=-1) -> jax.Array:
+def _normalise(x: jax.Array, axis: int = -1) -> jax.Array:
+    """Zero-mean, unit-norm along ``axis`` (same shape)."""
     x = x - jnp.mean(x, axis=axis, keepdims=True)
     return x / jnp.sqrt(jnp.sum(x * x, axis=axis, keepdims=True) + _EPS)
 
@@ -73,9 +80,10 @@ def window_start(dt: float, skip_s: float) -> int:
     return int(round(skip_s / dt))
 
 
-def pattern_bank(reference, dt: float, periods, n_shifts: int, n_samples: int,
+def pattern_bank(reference: RefLike, dt: float, periods: ArrayLike, n_shifts: int, n_samples: int,
                  skip_s: float = 0.0, t_start: float = 0.0) -> jax.Array:
-    """Zero-mean unit-norm patterns (S, n_periods * n_shifts, W), W = n_samples - k0.
+    """Zero-mean unit-norm patterns (S, n_periods * n_shifts, W), W = n_samples - k0
+    (k0 = :func:`window_start`); reference (S, n_ref), periods (n_periods,) [s], dt [s].
     Grid index g = i_period * n_shifts + j_shift."""
     ref = _as_array(reference)
     periods = jnp.asarray(periods, jnp.float32)
@@ -89,7 +97,8 @@ def pattern_bank(reference, dt: float, periods, n_shifts: int, n_samples: int,
     return _normalise(pat.reshape(ref.shape[0], -1, t.shape[0]))
 
 
-def _chunk_scores(sig, alive, bank, w, penalize_fall, bank2=None):
+def _chunk_scores(sig: jax.Array, alive: jax.Array | None, bank: jax.Array, w: jax.Array,
+                  penalize_fall: bool, bank2: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """sig (b, S, W), alive (b, W) float or None, bank (S, G, W) (and its square), w (S,) ->
     (matrix (b, G), per-signal mapped r (b, S, G))."""
     if alive is None:
@@ -114,7 +123,7 @@ def _chunk_scores(sig, alive, bank, w, penalize_fall, bank2=None):
     return mat, mapped
 
 
-def _batched(fn, chunk_size, *xs):
+def _batched(fn: Callable, chunk_size: int, *xs: jax.Array | None) -> Any:
     """Apply fn over the batch in chunks (lax.map) and re-join; xs share axis 0 (None ok)."""
     b = xs[0].shape[0]
     if b <= chunk_size:
@@ -132,7 +141,10 @@ def _batched(fn, chunk_size, *xs):
     return jax.tree_util.tree_map(lambda y: y.reshape((n * chunk_size,) + y.shape[2:])[:b], out)
 
 
-def _prepare(signals, reference, dt, periods, n_shifts, skip_s, weights, alive, t_start):
+def _prepare(signals: ArrayLike, reference: RefLike, dt: float, periods: ArrayLike, n_shifts: int,
+             skip_s: float, weights: ArrayLike | None, alive: ArrayLike | None, t_start: float
+             ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array | None]:
+    """-> (window (B, S, W), bank (S, G, W), weights (S,) summing to 1, alive (B, W) float or None)."""
     signals = jnp.asarray(signals, jnp.float32)
     ref = _as_array(reference)
     if signals.ndim != 3 or ref.ndim != 2 or signals.shape[1] != ref.shape[0]:
@@ -147,8 +159,9 @@ def _prepare(signals, reference, dt, periods, n_shifts, skip_s, weights, alive, 
 
 
 @partial(jax.jit, static_argnames=("dt", "n_shifts", "skip_s", "t_start", "chunk_size", "penalize_fall"))
-def _xcorr_full(signals, ref, periods, weights, alive, *, dt, n_shifts, skip_s, t_start,
-                chunk_size, penalize_fall):
+def _xcorr_full(signals: ArrayLike, ref: jax.Array, periods: jax.Array, weights: ArrayLike | None,
+                alive: ArrayLike | None, *, dt: float, n_shifts: int, skip_s: float, t_start: float,
+                chunk_size: int, penalize_fall: bool) -> XcorrResult:
     sig, bank, w, al = _prepare(signals, ref, dt, periods, n_shifts, skip_s, weights, alive, t_start)
     periods = jnp.asarray(periods, jnp.float32)
     bank2 = None if al is None else bank * bank       # hoisted out of the batch map
@@ -166,9 +179,9 @@ def _xcorr_full(signals, ref, periods, weights, alive, *, dt, n_shifts, skip_s, 
                        mat.reshape(mat.shape[0], periods.shape[0], n_shifts), per_sig)
 
 
-def xcorr_full(signals, reference, dt: float, periods, n_shifts: int, *, skip_s: float = 0.0,
-               weights=None, alive=None, t_start: float = 0.0, chunk_size: int = 256,
-               penalize_fall: bool = True) -> XcorrResult:
+def xcorr_full(signals: ArrayLike, reference: RefLike, dt: float, periods: ArrayLike, n_shifts: int, *,
+               skip_s: float = 0.0, weights: ArrayLike | None = None, alive: ArrayLike | None = None,
+               t_start: float = 0.0, chunk_size: int = 256, penalize_fall: bool = True) -> XcorrResult:
     """Thesis §4.4 criterion with per-signal detail; see module doc.
 
     Args:
@@ -185,7 +198,8 @@ def xcorr_full(signals, reference, dt: float, periods, n_shifts: int, *, skip_s:
                        penalize_fall=bool(penalize_fall))
 
 
-def xcorr(signals, reference, dt: float, periods, n_shifts: int, **kw):
+def xcorr(signals: ArrayLike, reference: RefLike, dt: float, periods: ArrayLike, n_shifts: int,
+          **kw: Any) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """Public contract (SPEC "Score API"): returns ``(similarity, period, phase, matrix)``
     with shapes (B,), (B,), (B,), (B, n_periods, n_shifts). Keyword options as
     :func:`xcorr_full`."""
@@ -193,8 +207,10 @@ def xcorr(signals, reference, dt: float, periods, n_shifts: int, **kw):
 
 
 @partial(jax.jit, static_argnames=("dt", "n_shifts", "skip_s", "t_start", "chunk_size", "penalize_fall"))
-def _xcorr_smooth(signals, ref, periods, temperature, weights, alive, *, dt, n_shifts, skip_s,
-                  t_start, chunk_size, penalize_fall):
+def _xcorr_smooth(signals: ArrayLike, ref: jax.Array, periods: jax.Array, temperature: jax.Array,
+                  weights: ArrayLike | None, alive: ArrayLike | None, *, dt: float, n_shifts: int,
+                  skip_s: float, t_start: float, chunk_size: int, penalize_fall: bool
+                  ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     sig, bank, w, al = _prepare(signals, ref, dt, periods, n_shifts, skip_s, weights, alive, t_start)
     periods = jnp.asarray(periods, jnp.float32)
     bank2 = None if al is None else bank * bank
@@ -209,9 +225,10 @@ def _xcorr_smooth(signals, ref, periods, temperature, weights, alive, *, dt, n_s
             mat.reshape(mat.shape[0], periods.shape[0], n_shifts))
 
 
-def xcorr_smooth(signals, reference, dt: float, periods, n_shifts: int, temperature: float = 0.01,
-                 *, skip_s: float = 0.0, weights=None, alive=None, t_start: float = 0.0,
-                 chunk_size: int = 256, penalize_fall: bool = True):
+def xcorr_smooth(signals: ArrayLike, reference: RefLike, dt: float, periods: ArrayLike, n_shifts: int,
+                 temperature: float = 0.01, *, skip_s: float = 0.0, weights: ArrayLike | None = None,
+                 alive: ArrayLike | None = None, t_start: float = 0.0, chunk_size: int = 256,
+                 penalize_fall: bool = True) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """Differentiable variant: the max over the grid is replaced by the softmax-weighted
     mean ``sum_g softmax(M / temperature)_g M_g`` (stays in [0, 1], tends to the max as
     temperature -> 0); period and phase are softmax expectations (phase as a circular

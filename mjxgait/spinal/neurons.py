@@ -40,11 +40,15 @@ time below it), the Hebbian offset to +-500; slopes alpha >= 1e-3.
 """
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple, TypeVar
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
+
+_S = TypeVar("_S")     # an ODE state pytree (RGState, or any pytree of arrays)
 
 ALPHA0 = 6.0          # Eq. 2.9 substitution theta = alpha0 / alpha + theta0 (§2.3.3.1)
 A_F_MIN = 0.1         # floor of the learned amplitude A_f (division and stiffness guard)
@@ -86,8 +90,9 @@ class RGParams(NamedTuple):
 _SIGN = np.array([1.0, -1.0], np.float32)    # +i_inj to F, -i_inj to E (Eq. 2.7 note); numpy: no backend init at import
 
 
-def _slow_current(V, y, A_f, sigma_s, p: RGParams):
-    """dy/dt shared by Eq. 2.7 and 2.8 (second line): Van der Pol form of Eq. 2.4."""
+def _slow_current(V: jax.Array, y: jax.Array, A_f: jax.Array, sigma_s: jax.Array, p: RGParams) -> jax.Array:
+    """dy/dt shared by Eq. 2.7 and 2.8 (second line): Van der Pol form of Eq. 2.4.
+    V, y, A_f, sigma_s (..., 2); p broadcast to (...,) -> (..., 2)."""
     A = jnp.maximum(A_f, A_F_MIN)
     tm, ts, sf = p.tau_m[..., None], p.tau_s[..., None], p.sigma_f[..., None]
     th = jnp.tanh(sf * V / A)
@@ -95,13 +100,17 @@ def _slow_current(V, y, A_f, sigma_s, p: RGParams):
             - (1.0 + sigma_s) / (ts * tm) * V + A / (ts * tm) * th)
 
 
-def _bcast(p: RGParams, shape) -> RGParams:
+def _bcast(p: RGParams, shape: tuple[int, ...]) -> RGParams:
+    """Every constant as a float32 array of ``shape`` (the CPG axes, (...,))."""
     return RGParams(*(jnp.broadcast_to(jnp.asarray(v, jnp.float32), shape) for v in p))
 
 
-def rg_vdp_deriv(s: RGState, p: RGParams, sigma_s, i_inj, learn: bool = True) -> RGState:
+def rg_vdp_deriv(s: RGState, p: RGParams, sigma_s: jax.Array, i_inj: jax.Array,
+                 learn: bool = True) -> RGState:
     """Eq. 2.7 time derivative. ``sigma_s``: (...,) MLR value; ``i_inj``: (...,) injected
-    current (the flexor gets +i_inj, the extensor -i_inj). Output neuron value: V."""
+    current (the flexor gets +i_inj, the extensor -i_inj). Returns d/dt of every field
+    (..., 2) [1/s]; A_f and eps are constant in Eq. 2.7 (zero derivative). Output neuron
+    value: V."""
     p = _bcast(p, s.V.shape[:-1])
     sig = sigma_s[..., None] + s.dsig
     inj = s.eps * _SIGN * i_inj[..., None]                         # +-eps*i_inj
@@ -115,8 +124,8 @@ def rg_vdp_deriv(s: RGState, p: RGParams, sigma_s, i_inj, learn: bool = True) ->
     return RGState(dV, dy, dsig if learn else z, z, z)
 
 
-def rg_deriv(s: RGState, p: RGParams, sigma_s, i_inj, y_contra, V_contra=None, learn: bool = True,
-             coupling: str = "gated_v") -> RGState:
+def rg_deriv(s: RGState, p: RGParams, sigma_s: jax.Array, i_inj: jax.Array, y_contra: jax.Array,
+             V_contra: jax.Array | None = None, learn: bool = True, coupling: str = "gated_v") -> RGState:
     """Eq. 2.8 time derivative (both half-centres; the extensor follows Eq. 2.7's signs).
 
     Args:
@@ -129,7 +138,7 @@ def rg_deriv(s: RGState, p: RGParams, sigma_s, i_inj, y_contra, V_contra=None, l
       V_contra: (...,) potential V of the contralateral flexor (used by "gated_v").
       learn: static; False freezes sigma_s, A_f and eps (constant-parameter runs).
       coupling: static; "gated_v" (default) or "literal" (see module docstring).
-    Output neuron value: y.
+    Returns d/dt of every field, (..., 2) [1/s]. Output neuron value: y.
     """
     p = _bcast(p, s.V.shape[:-1])
     V_contra = jnp.zeros_like(y_contra) if V_contra is None else V_contra
@@ -163,8 +172,9 @@ def rg_deriv(s: RGState, p: RGParams, sigma_s, i_inj, y_contra, V_contra=None, l
     return RGState(dV, dy, dsig, dA, deps)
 
 
-def rk4(f, s, t, dt):
-    """One classical Runge–Kutta step of ``ds/dt = f(s, t)`` for a pytree state ``s``."""
+def rk4(f: Callable[[_S, ArrayLike], _S], s: _S, t: ArrayLike, dt: float) -> _S:
+    """One classical Runge–Kutta step of ``ds/dt = f(s, t)`` for a pytree state ``s``
+    (t, dt [s]); an :class:`RGState` is clamped to its guarded ranges afterwards."""
     add = lambda a, b, c: jax.tree_util.tree_map(lambda x, y: x + c * y, a, b)
     k1 = f(s, t)
     k2 = f(add(s, k1, dt / 2), t + dt / 2)
@@ -178,23 +188,27 @@ def rk4(f, s, t, dt):
     return out
 
 
-def sn(phi, alpha, theta0, alpha0: float = ALPHA0):
+def sn(phi: ArrayLike, alpha: ArrayLike, theta0: ArrayLike, alpha0: float = ALPHA0) -> jax.Array:
     """Sensory neuron, Eq. 2.9 with theta = alpha0/alpha + theta0 (§2.3.3.1, Fig. 2.4).
 
     SN = 1 / (1 + exp(alpha (theta - phi))): ~0 below theta0, rises with slope alpha.
+    Broadcasts ``phi`` (the sensed value, in its own unit), ``alpha`` and ``theta0``; output
+    in (0, 1), their broadcast shape.
     """
     a = jnp.maximum(alpha, 1e-3)
     return jax.nn.sigmoid(a * (phi - (alpha0 / a + theta0)))
 
 
-def pf(rg, w_rg, inputs, weights, n_inputs: int, alpha, theta, alpha_mlr, theta_mlr):
+def pf(rg: ArrayLike, w_rg: ArrayLike, inputs: ArrayLike, weights: ArrayLike, n_inputs: int, alpha: ArrayLike,
+       theta: ArrayLike, alpha_mlr: ArrayLike, theta_mlr: ArrayLike) -> jax.Array:
     """Pattern-formation neuron, Eq. 2.10.
 
     I = (W_RG->PF * RG + sum_j W_j S_j) / (n + 1);  PF = 1 / (1 + exp(a (theta + theta_MLR - I)))
     with slope a = alpha * alpha_MLR (our reading: the PF's own slope, Table B.1 ``PF alpha``,
     scaled by the descending gain alpha_MLR = 1 by default). ``inputs``/``weights``: (..., n)
     signed contributions (an inhibitory link has a negative sign folded into its weight);
-    ``n_inputs`` is the structural n of the average (static).
+    ``n_inputs`` is the structural n of the average (static). ``rg`` and the constants
+    broadcast against ``inputs.shape[:-1]`` = (...,); output (...,) in (0, 1).
     """
     tot = w_rg * rg + jnp.sum(weights * inputs, axis=-1)
     I = tot / (n_inputs + 1.0)
@@ -202,9 +216,11 @@ def pf(rg, w_rg, inputs, weights, n_inputs: int, alpha, theta, alpha_mlr, theta_
     return jax.nn.sigmoid(a * (I - theta - theta_mlr))
 
 
-def mn(pf_out, w_pf, inputs, weights, n_inputs: int, alpha, theta):
+def mn(pf_out: ArrayLike, w_pf: ArrayLike, inputs: ArrayLike, weights: ArrayLike, n_inputs: int,
+       alpha: ArrayLike, theta: ArrayLike) -> jax.Array:
     """Motoneuron, Eq. 2.11: I = (W_PF->MN PF + sum W_j S_j)/(n + 1), MN = sigmoid(alpha (I - theta)).
-    The sigmoid keeps the output in [0, 1] (the range the muscles accept, App. A)."""
+    The sigmoid keeps the output in [0, 1] (the range the muscles accept, App. A).
+    ``inputs``/``weights`` (..., n) as in :func:`pf`; output (...,)."""
     tot = w_pf * pf_out + jnp.sum(weights * inputs, axis=-1)
     I = tot / (n_inputs + 1.0)
     return jax.nn.sigmoid(jnp.maximum(alpha, 1e-3) * (I - theta))
