@@ -277,7 +277,7 @@ def _set_dotted(cfg: dict, keys: list[str], val: Any, label: str) -> None:
         raise ConfigError(f"{label}: {e}") from None
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | tuple = ()) -> "Config":
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple = ()) -> Config:
     """Defaults <- TOML file (optional; its ``extends`` parents first) <- ``key=value``
     overrides, validated, as a :class:`Config`."""
     cfg = copy.deepcopy(DEFAULTS)
@@ -489,7 +489,7 @@ class Config(_Section):
     optimizer: OptimizerSection
     output: OutputSection
 
-    def with_(self, changes: Mapping[str, Any] | None = None, /, **kw: Any) -> "Config":
+    def with_(self, changes: Mapping[str, Any] | None = None, /, **kw: Any) -> Config:
         """A copy with ``changes`` (dotted keys, e.g. ``{"objective.skip_s": 0.1}``) and
         ``kw`` (top-level keys, e.g. ``duration_s=1.0``) applied and validated like ``--set``
         (a key inside an open table merges into it). Unlike :func:`load_config` it does not
@@ -517,7 +517,7 @@ def _build(d: dict, cls: type = Config, prefix: str = "") -> Any:
     return cls(**kw)
 
 
-def to_toml(cfg: "Config") -> str:
+def to_toml(cfg: Config) -> str:
     """Serialise a resolved config (for the run folder): every key, no ``extends``;
     ``load_config`` of the text gives an equal :class:`Config`."""
     def fmt(v):
