@@ -24,7 +24,6 @@ the batch is processed in chunks of ``chunk_size`` with ``lax.map`` to bound mem
 """
 from __future__ import annotations
 
-from collections.abc import Callable
 from functools import partial
 from typing import Any, NamedTuple
 
@@ -33,6 +32,7 @@ import jax.numpy as jnp
 from jax.typing import ArrayLike
 
 from mjxgait.analysis.reference import Reference
+from mjxgait.core.batching import map_chunked
 
 RefLike = Reference | ArrayLike     # a Reference or its mean cycle (S, n_ref)
 
@@ -123,24 +123,6 @@ def _chunk_scores(sig: jax.Array, alive: jax.Array | None, bank: jax.Array, w: j
     return mat, mapped
 
 
-def _batched(fn: Callable, chunk_size: int, *xs: jax.Array | None) -> Any:
-    """Apply fn over the batch in chunks (lax.map) and re-join; xs share axis 0 (None ok)."""
-    b = xs[0].shape[0]
-    if b <= chunk_size:
-        return fn(*xs)
-    n = -(-b // chunk_size)
-    pad = n * chunk_size - b
-
-    def split(x):
-        if x is None:
-            return None
-        x = jnp.pad(x, [(0, pad)] + [(0, 0)] * (x.ndim - 1))
-        return x.reshape((n, chunk_size) + x.shape[1:])
-
-    out = jax.lax.map(lambda a: fn(*a), tuple(split(x) for x in xs))
-    return jax.tree_util.tree_map(lambda y: y.reshape((n * chunk_size,) + y.shape[2:])[:b], out)
-
-
 def _prepare(signals: ArrayLike, reference: RefLike, dt: float, periods: ArrayLike, n_shifts: int,
              skip_s: float, weights: ArrayLike | None, alive: ArrayLike | None, t_start: float
              ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array | None]:
@@ -171,7 +153,7 @@ def _xcorr_full(signals: ArrayLike, ref: jax.Array, periods: jax.Array, weights:
         g = jnp.argmax(mat, -1)
         return mat, jnp.take_along_axis(mapped, g[:, None, None], -1)[..., 0]
 
-    mat, per_sig = (_batched(fn, chunk_size, sig) if al is None else _batched(fn, chunk_size, sig, al))
+    mat, per_sig = map_chunked(lambda a: fn(*a), (sig, al), chunk_size, batched=True)
     g = jnp.argmax(mat, -1)
     period = periods[g // n_shifts]
     phase = (g % n_shifts) / n_shifts * period
@@ -215,7 +197,7 @@ def _xcorr_smooth(signals: ArrayLike, ref: jax.Array, periods: jax.Array, temper
     periods = jnp.asarray(periods, jnp.float32)
     bank2 = None if al is None else bank * bank
     fn = lambda s, a=None: _chunk_scores(s, a, bank, w, penalize_fall, bank2)[0]  # noqa: E731
-    mat = _batched(fn, chunk_size, sig) if al is None else _batched(fn, chunk_size, sig, al)
+    mat = map_chunked(lambda a: fn(*a), (sig, al), chunk_size, batched=True)
     p = jax.nn.softmax(mat / temperature, axis=-1)                                      # (B, G)
     per_g = jnp.repeat(periods, n_shifts)
     ang = 2 * jnp.pi * jnp.tile(jnp.arange(n_shifts) / n_shifts, periods.shape[0])

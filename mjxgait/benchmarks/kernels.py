@@ -26,13 +26,17 @@ def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
     f = jax.jit(run)
     if devices > 1:  # noqa: SIM108
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        from mjxgait.core.batching import check_divisible
         local = jax.local_devices()
         if devices > len(local):
             raise SystemExit(f"error: --devices {devices} but only {len(local)} local device(s); on CPU "
                              f"start with XLA_FLAGS=--xla_force_host_platform_device_count={devices} "
                              f"(jax may already be initialised when the flag is added here)")
-        if batch % devices:
-            raise SystemExit(f"error: batch {batch} is not divisible by --devices {devices}")
+        try:
+            check_divisible(batch, devices, "batch")
+        except ValueError as e:
+            raise SystemExit(f"error: {e} (--devices {devices})") from None
         mesh = Mesh(np.array(local[:devices]), ("pop",))
         f = jax.jit(jax.shard_map(run, mesh=mesh,
                                   in_specs=PartitionSpec("pop"), out_specs=(PartitionSpec("pop"), PartitionSpec("pop")),

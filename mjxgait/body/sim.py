@@ -25,6 +25,7 @@ import numpy as np
 
 from mjxgait.body import model as mdl
 from mjxgait.core._mjx import mjx
+from mjxgait.core.batching import map_chunked
 from mjxgait.core.types import Trajectory
 
 
@@ -239,13 +240,7 @@ def make_rollout_fn(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, chunk: int =
     (model, controller, config, chunk) so repeated calls never recompile.
     """
     one = functools.partial(rollout, gm, ctrl, cfg)
-
-    def batched(P):
-        if chunk and P.shape[0] > chunk:
-            return jax.lax.map(one, P, batch_size=chunk)
-        return jax.vmap(one)(P)
-
-    return jax.jit(batched)
+    return jax.jit(lambda P: map_chunked(one, P, chunk))
 
 
 def rollout_batch(gm, ctrl, cfg: SimConfig, P, chunk: int = 0) -> RolloutResult:

@@ -22,6 +22,7 @@ from mjxgait.scenario.config import SWEEPS_DIR, Config, ConfigError
 from mjxgait.core.params import ParamSpec
 from mjxgait.analysis.reference import Reference, load_default_reference
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
+from mjxgait.core.batching import map_chunked
 
 
 def make_controller_from_config(cfg: Config, gm: "mdl.GaitModel | None" = None):
@@ -102,9 +103,7 @@ class Experiment:
         P = self.expand(jnp.asarray(theta, jnp.float32))
         one = functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg, data0=data0)
         c = int(self.cfg.sim.chunk)
-        if c and P.shape[0] > c:
-            return jax.lax.map(one, P, batch_size=c)
-        return jax.vmap(one)(P)
+        return map_chunked(one, P, c)
 
     def score(self, res: sim.RolloutResult, smooth_temperature: float | None = None,
               skip_s: float | None = None):
