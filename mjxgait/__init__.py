@@ -39,7 +39,8 @@ _LAZY = {
     "analysis.reference": ("Reference", "load_default_reference"),
     "analysis.score": ("xcorr", "xcorr_smooth"),
     "analysis.gait": ("analyse_trajectory",),
-    "search.optimize": ("CMAConfig", "run_cmaes"),
+    "search.cmaes": ("CMAConfig",),
+    "search.driver": ("run_cmaes",),
     "search.refine": ("refine",),
     "scenario.experiment": ("Experiment", "build_experiment"),
 }

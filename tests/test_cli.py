@@ -73,7 +73,7 @@ def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path, monkeypatch, ca
     # Ctrl-C inside generation 1 (before any generation ended): the generation-0 checkpoint
     # is there, the message names the real folder, and the resumed run (here also extended
     # from 2 to 3 generations) equals the uninterrupted one
-    from mjxgait.search import optimize
+    from mjxgait.search import driver
 
     def ctrl_c(*a, **k):
         def generation(state, key):
@@ -81,7 +81,7 @@ def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path, monkeypatch, ca
         return generation
 
     with monkeypatch.context() as m:
-        m.setattr(optimize, "make_generation", ctrl_c)
+        m.setattr(driver, "make_generation", ctrl_c)
         capsys.readouterr()
         assert sweep.main(["--quiet", "--out", str(part), *sum([["--set", s] for s in TINY + ["optimizer.generations=2"]], [])]) == 130
     assert f"--resume {part}" in capsys.readouterr().err

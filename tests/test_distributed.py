@@ -9,14 +9,15 @@ import textwrap
 
 import pytest
 
-from mjxgait.search.optimize import CMAConfig
+from mjxgait.search.cmaes import CMAConfig
 
 N_DEV = 4
 
 SCRIPT = textwrap.dedent(r'''
     import json, sys
     import jax, jax.numpy as jnp, numpy as np
-    from mjxgait.search.optimize import CMAConfig, make_generation, init_state, run_cmaes
+    from mjxgait.search.cmaes import CMAConfig
+    from mjxgait.search.driver import run_cmaes
     from mjxgait.core.params import Param, ParamSpec
 
     assert jax.local_device_count() == %(n)d, jax.devices()

@@ -7,7 +7,10 @@ import numpy as np
 import pytest
 
 from mjxgait.search.bounds import to_bounded, to_unbounded
-from mjxgait.search.optimize import HISTORY_COLUMNS, CMAConfig, init_state, make_generation, run_cmaes
+from mjxgait.search.callbacks import Callback
+from mjxgait.search.checkpoint import HISTORY_COLUMNS
+from mjxgait.search.cmaes import CMAConfig, init_state, make_generation
+from mjxgait.search.driver import run_cmaes
 from mjxgait.search.refine import refine
 from mjxgait.core.params import Param, ParamSpec
 
@@ -202,12 +205,13 @@ def test_resume_is_bit_identical(spec6, tmp_path, restart):
     cfg = CMAConfig(population=8, generations=6, seed=7, **kw)
     full = run_cmaes(rosenbrock, spec6, cfg, out_dir=tmp_path / "a", checkpoint_every=3, progress=False)
 
-    def kill(gen, stats, state):
-        if gen == 5:
-            raise Killed
+    class Kill(Callback):
+        def on_generation(self, info):
+            if info.generation == 5:
+                raise Killed
 
     with pytest.raises(Killed):
-        run_cmaes(rosenbrock, spec6, cfg, out_dir=tmp_path / "b", checkpoint_every=3, callback=kill,
+        run_cmaes(rosenbrock, spec6, cfg, out_dir=tmp_path / "b", checkpoint_every=3, callbacks=[Kill()],
                   progress=False)
     res = run_cmaes(rosenbrock, spec6, cfg, out_dir=tmp_path / "b", checkpoint_every=3, resume=True,
                     progress=False)

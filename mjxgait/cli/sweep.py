@@ -70,7 +70,8 @@ def _main(argv=None) -> int:
     setup_jax_env()
     from mjxgait.scenario.config import ConfigError, load_config, to_toml
     from mjxgait.scenario.experiment import build_experiment
-    from mjxgait.search.optimize import CheckpointError, CMAConfig, read_checkpoint_meta
+    from mjxgait.search.checkpoint import CheckpointError, read_checkpoint_meta
+    from mjxgait.search.cmaes import CMAConfig
     from mjxgait.core.runinfo import Progress
 
     t0 = time.perf_counter()
@@ -101,10 +102,7 @@ def _main(argv=None) -> int:
                         strategy=o.strategy, restarts=o.restarts, seed=cfg.seed,
                         chunk=cfg.sim.chunk or None, devices=o.devices,
                         max_wall_s=o.max_wall_s or None)
-        n_dev = len(cma.resolve_devices())
-        if n_dev > 1 and o.population % n_dev:
-            raise ValueError(f"population {o.population} is not divisible by the {n_dev} devices "
-                             f"it is sharded over; choose a multiple of {n_dev} (or fewer devices)")
+        n_dev = len(cma.resolve_devices())      # checks that the population splits over them
     except ValueError as e:
         raise ConfigError(f"optimizer.devices / optimizer.population: {e}") from None
     if args.resume is not None and saved.get("config") != cma.fingerprint():
@@ -130,7 +128,8 @@ def _main(argv=None) -> int:
 def _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0) -> int:
     """Everything after the checks: search, refinement, the best gait's outputs."""
     from mjxgait.scenario.config import ConfigError
-    from mjxgait.search.optimize import HISTORY_COLUMNS, CheckpointError, run_cmaes
+    from mjxgait.search.checkpoint import HISTORY_COLUMNS, CheckpointError
+    from mjxgait.search.driver import run_cmaes
     from mjxgait.output.report import clean_json, evaluate_one, write_outputs
     from mjxgait.core.runinfo import SWEEP_UNITS, code_version, provenance, r4
     from mjxgait.output import plots

@@ -1,7 +1,7 @@
 """Several hosts: one JAX process per host, joined by ``jax.distributed.initialize``.
 
 How a multi-host CMA-ES run is meant to be wired (not exercised by the tests, which use
-virtual CPU devices of one process; see :mod:`mjxgait.search.optimize`, "Devices"):
+virtual CPU devices of one process; see :mod:`mjxgait.search.sharding`):
 
 1. Start the same command on every host with the environment below, e.g. for 2 hosts::
 
