@@ -195,6 +195,36 @@ def test_chunked_matches_unchunked(spec6):
         assert np.isclose(float(x.mean), float(a.mean), rtol=1e-5)
 
 
+# Recorded on main before the optimize.py split (commit 6b4c9e1; CPU, jax 0.10.2, evosax 0.3.2):
+# best fitness, best theta and final CMA mean (z) / step size, as float.hex of the float32 values.
+PRE_SPLIT = {
+    "plain": (dict(population=8, generations=6, seed=7), "-0x1.5f43640000000p+9",
+              ["0x1.c58e100000000p-1", "0x1.0c8f980000000p-1", "-0x1.1a49a00000000p-3", "-0x1.040d500000000p-1",
+               "0x1.a562700000000p+0", "0x1.35c6ba0000000p+2"],
+              ["0x1.ca98500000000p-2", "0x1.ae765a0000000p-2", "0x1.206f3e0000000p-1", "0x1.db7b2c0000000p-2",
+               "0x1.41ae800000000p-1", "0x1.08394e0000000p+0"], "0x1.6393fe0000000p-3", 8),
+    "ipop": (dict(population=8, generations=9, seed=7, restarts=2, tol_fun=1e9, stall_generations=2),
+             "-0x1.15f9080000000p+7",
+             ["0x1.c102180000000p-1", "0x1.5c31d80000000p+0", "0x1.364d500000000p+0", "0x1.31b0c80000000p+0",
+              "0x1.ec9f800000000p+0", "0x1.9405600000000p+1"],
+             ["0x1.c788ac0000000p-2", "0x1.9eaa5c0000000p-2", "0x1.c91f060000000p-2", "0x1.ca8eb60000000p-2",
+              "0x1.0a79520000000p-1", "0x1.a542180000000p-1"], "0x1.dc89280000000p-3", 32),
+}
+
+
+@pytest.mark.parametrize("case", sorted(PRE_SPLIT))
+def test_trajectory_bit_identical_to_pre_split(spec6, case):
+    """The CMA trajectory of a fixed seed did not move in the split of optimize.py into
+    cmaes/checkpoint/callbacks/driver (bit for bit; float32 on the CPU backend)."""
+    if jax.default_backend() != "cpu" or jax.__version__ != "0.10.2":
+        pytest.skip("values recorded on the CPU backend of jax 0.10.2")
+    kw, best, theta, mean, std, pop = PRE_SPLIT[case]
+    r = run_cmaes(rosenbrock, spec6, CMAConfig(**kw), progress=False)
+    hexes = lambda a: [float(x).hex() for x in np.asarray(a, np.float32)]  # noqa: E731
+    assert float(r.best_fitness).hex() == best and hexes(r.best_theta) == theta
+    assert hexes(r.state.es.mean) == mean and float(r.state.es.std).hex() == std and r.population == pop
+
+
 class Killed(Exception):
     pass
 
