@@ -225,6 +225,34 @@ def test_trajectory_bit_identical_to_pre_split(spec6, case):
     assert hexes(r.state.es.mean) == mean and float(r.state.es.std).hex() == std and r.population == pop
 
 
+def test_callbacks_order_and_stop(spec6):
+    """The driver reports to callbacks in order (start, compile before/after, generations, end,
+    close) and a callback returning True stops the run normally."""
+    events = []
+
+    class Recorder(Callback):
+        def on_start(self, start):
+            events.append(("start", start.meta["generation"], start.resumed))
+
+        def on_compile(self, event):
+            events.append(("compile", event.population, event.seconds is not None))
+
+        def on_generation(self, info):
+            events.append(("gen", info.generation, len(info.history), info.done))
+            return info.generation == 2
+
+        def on_end(self, result):
+            events.append(("end", result.stop_reason, result.generations))
+
+        def close(self):
+            events.append(("close",))
+
+    r = run_cmaes(sphere, spec6, CMAConfig(population=8, generations=5), callbacks=[Recorder()], progress=False)
+    assert r.stop_reason == "callback" and r.generations == 2
+    assert events == [("start", 0, False), ("compile", 8, False), ("compile", 8, True), ("gen", 1, 1, False),
+                      ("gen", 2, 2, False), ("end", "callback", 2), ("close",)]
+
+
 class Killed(Exception):
     pass
 
