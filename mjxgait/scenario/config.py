@@ -96,7 +96,7 @@ DEFAULTS: dict[str, Any] = {
         "population": 16,
         "generations": 6,
         "sigma_init": 0.15,         # initial step, fraction of each parameter range
-        "bounds": "reflect",        # "reflect" | "sigmoid" (mjxgait.search.optimize)
+        "bounds": "reflect",        # "reflect" | "sigmoid" (mjxgait.search.cmaes)
         "restarts": 0,
         "devices": 1,               # shard the population over N local devices; 0 = all
         "checkpoint_every": 1,
