@@ -6,9 +6,8 @@ Conventions
   ``theta = lower + (upper - lower) * b(z)`` (:mod:`mjxgait.search.bounds`), so every
   candidate respects the bounds by construction. ``bounds="reflect"`` (default): ``b`` is
   the triangle wave (z the normalised box position mirrored at the bounds; ``sigma_init`` a
-  fraction of each range). ``bounds="sigmoid"`` is smooth but flat far from the centre (on a
-  GPU ``muscle8_walk`` sweep its step size grew from 0.38 to 99 in 30 generations while the
-  best stalled); reflection has no plateau.
+  fraction of each range). ``bounds="sigmoid"`` is smooth but flat far from the centre;
+  reflection has no plateau (docs/design-notes.md, ``search.cmaes``).
 - Fitness: **higher is better**; evosax minimises, so it is told ``-fitness``.
   ``fitness_fn(theta (pop, n_free)) -> fitness (pop,)`` or ``-> (fitness (pop,), failed
   (pop,) bool)`` or ``-> (fitness, failed, terms)`` with ``terms`` a dict of per-candidate

@@ -8,10 +8,8 @@ replicated on every device (they are cheap next to a rollout); the whole generat
 fitness that is computed the same at any batch size (the toy objectives) a run is
 bit-identical on 1, 4 or all devices for the same seed (``tests/test_distributed.py``). An
 MJX rollout is not: XLA optimises the sharded module slightly differently, float32 rounding
-differs in the last bits and contact dynamics amplify it (measured on the embedded default,
-0.1 s rollouts, 2 CPU devices: 2 of 4 candidates differ, by 4e-7 and by 0.028 in fitness) --
-the same kind of difference as changing the batch size or ``chunk`` on one device (batch 1
-vs 4 moved the same candidate by 0.028). The population (and ``max_population``) must be a
+differs in the last bits and contact dynamics amplify it, as changing the batch size or
+``chunk`` on one device does (measurements: docs/design-notes.md, ``search.sharding``). The population (and ``max_population``) must be a
 multiple of the device count. On a CPU host, virtual devices come from
 ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` set before jax is imported.
 
