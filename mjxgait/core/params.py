@@ -13,7 +13,7 @@ import json
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Iterable, Iterator, Mapping
 
 import jax.numpy as jnp
 import numpy as np
@@ -98,6 +98,21 @@ class ParamSpec:
             return self._index[name]
         except KeyError:
             raise ParamError(f"unknown parameter {name!r}") from None
+
+    def __contains__(self, name) -> bool:
+        return name in self._index
+
+    def indices(self, names: Iterable[str]) -> np.ndarray:
+        """(len(names),) int32 indices of ``names`` in the full vector, in the order given:
+        ``p[..., spec.indices(names)]`` is the vector of those parameters in that order,
+        whatever the order of this spec."""
+        return np.asarray([self.index(n) for n in names], np.int32).reshape(-1)
+
+    def view(self, p) -> "ParamView":
+        """Named read access to a full vector ``p`` (..., n_all): ``spec.view(p)["rg.tau_m"]``
+        is ``p[..., index("rg.tau_m")]`` (..., ). Indices are static Python ints, so a view
+        is jit/vmap safe; see :class:`ParamView`."""
+        return ParamView(self, p)
 
     def sub(self, prefix: str) -> tuple["ParamSpec", np.ndarray]:
         """The entries named ``{prefix}.*`` with the prefix stripped, and their indices
@@ -211,3 +226,49 @@ class ParamSpec:
 
     def __eq__(self, other):
         return isinstance(other, ParamSpec) and self.params == other.params
+
+
+class ParamView(Mapping):
+    """Read-only {name: value} view of one full parameter vector ``p`` (..., n_all) of a
+    :class:`ParamSpec`. The only way controllers read their parameters: by name, never by
+    position, so reordering a spec (and its vector alike) changes nothing.
+
+    ``v[name]`` -> (...,) array; ``name in v``; ``v.get(name, default)`` (default as a float32
+    array); ``v.vector(names)`` -> (..., len(names)) in the given order; ``v.sub(prefix)`` ->
+    the view of the entries ``{prefix}.*`` with the prefix stripped. Static indices (Python
+    ints from the spec), so every read is a constant gather under jit/vmap.
+    """
+
+    __slots__ = ("spec", "p")
+
+    def __init__(self, spec: ParamSpec, p):
+        p = jnp.asarray(p)
+        if p.shape[-1:] != (spec.n_all,):
+            raise ParamError(f"parameter vector has shape {p.shape}, spec has {spec.n_all} entries")
+        self.spec, self.p = spec, p
+
+    def __getitem__(self, name: str):
+        return self.p[..., self.spec.index(name)]
+
+    def __contains__(self, name) -> bool:
+        return name in self.spec
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.spec.names)
+
+    def __len__(self) -> int:
+        return self.spec.n_all
+
+    def get(self, name: str, default=None):
+        if name in self.spec:
+            return self[name]
+        return None if default is None else jnp.asarray(default, jnp.float32)
+
+    def vector(self, names: Iterable[str]):
+        """(..., len(names)) values of ``names`` in that order."""
+        return self.p[..., self.spec.indices(names)]
+
+    def sub(self, prefix: str) -> "ParamView":
+        """View of the entries ``{prefix}.*`` (names without the prefix)."""
+        sub, idx = self.spec.sub(prefix)
+        return ParamView(sub, self.p[..., idx])
