@@ -4,6 +4,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjxgait.body.model import body_facts
+from mjxgait.spinal.neurons import ALPHA0, sn
+
 from mjxgait.spinal import reflex as rx
 from mjxgait.core.types import MUSCLE_NAMES, MUSCLES_PER_LEG, Sensors
 
@@ -47,8 +50,11 @@ def test_spec_names_defaults_bounds():
     assert d[SPEC.index("reflex.sn_fall.alpha")] == pytest.approx(51.184, rel=1e-4)  # Table B.2
     # Table B.2 SNG: alpha 0.03/N, theta0 0 -> threshold 6/0.03 = 200 N = 0.274 BW
     a = d[SPEC.index("reflex.sn_ground.alpha")]
-    assert rx.ALPHA0 / a * rx.BODY_WEIGHT_N == pytest.approx(200.0, rel=1e-4)
-    assert float(rx.sensory_neuron(200.0 / rx.BODY_WEIGHT_N, a, 0.0)) == pytest.approx(0.5, abs=1e-4)
+    bw = body_facts().body_weight                                   # gait2d, 731.15 N
+    assert ALPHA0 / a * bw == pytest.approx(200.0, rel=1e-4)
+    assert float(sn(200.0 / bw, a, 0.0)) == pytest.approx(0.5, abs=1e-4)
+    d2 = rx.reflex_spec(body_weight=2 * bw).defaults()              # the slope scales with it
+    assert d2[SPEC.index("reflex.sn_ground.alpha")] == pytest.approx(2 * a, rel=1e-6)
     with pytest.raises(ValueError):
         rx.reflex_drive(P0[:-1], sensors())
 

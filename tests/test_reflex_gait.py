@@ -186,6 +186,6 @@ def test_walk_start_pose_touches_ground_and_shipped_params_load():
     low = d.geom_xpos[gm.foot_geoms, 2] - gm.mj_model.geom_size[gm.foot_geoms, 0]
     assert low.min() == pytest.approx(-sim.CONTACT_PENETRATION, abs=1e-9)
     assert np.array_equal(sim.pose_qpos(gm, "stand"), gm.standing_qpos())
-    assert rg.segment_lengths(gm) == pytest.approx((0.396, 0.43))
+    assert gm.segment_lengths == pytest.approx((0.396, 0.43))
     theta = rg.reflex_gait_spec("gh2010").load(SWEEPS_DIR / "params" / "human_walk.json")
     assert theta.shape == (30,)

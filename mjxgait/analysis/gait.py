@@ -43,6 +43,7 @@ import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike
 
+from mjxgait.body.model import body_facts
 from mjxgait.core.types import Trajectory
 from mjxgait.analysis.gait_events import foot_events, hysteresis, stance_mask  # noqa: F401 (re-export)
 from mjxgait.analysis.gait_measures import (LEG_LENGTH_M, GaitMeasures, gait_measures,  # noqa: F401
@@ -50,7 +51,8 @@ from mjxgait.analysis.gait_measures import (LEG_LENGTH_M, GaitMeasures, gait_mea
 from mjxgait.analysis.gait_summary import BANDS, acceptance, gait_dict, leg_length_m, summarise_gait  # noqa: F401
 
 EVENT_NAMES: tuple[str, ...] = ("IC", "OTO", "FA2", "HR", "OTV", "OIC", "TO", "FA", "OHR", "TV")
-THIGH_M, SHANK_M = 0.396, 0.430
+#: thigh and shank length [m] of the gait2d model (0.396, 0.43; models/gait2d.xml)
+THIGH_M, SHANK_M = body_facts().thigh, body_facts().shank
 
 
 class GaitEvents(NamedTuple):

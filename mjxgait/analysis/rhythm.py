@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from mjxgait.spinal.neurons import eq51_frequency  # noqa: F401  (re-exported; the law is the RG's)
+
 
 def dominant_frequency(x: np.ndarray, dt: float, skip: int = 0,
                        band: tuple[float, float] | None = None) -> float:
@@ -31,11 +33,6 @@ def dominant_frequency(x: np.ndarray, dt: float, skip: int = 0,
     return float(k / (n * dt))
 
 
-def eq51_frequency(sigma_s: float) -> float:
-    """RG frequency [Hz] of the single-joint law Eq. 5.1, sigma_s = 198.5 f^2 + 3.5, solved
-    for f (NaN below sigma_s = 3.5)."""
-    s = float(sigma_s)
-    return math.sqrt((s - 3.5) / 198.5) if s >= 3.5 else float("nan")
 
 
 def upward_crossings(x: np.ndarray, dt: float, t0: float = 0.0, hysteresis: float = 0.3) -> np.ndarray:

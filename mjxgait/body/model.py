@@ -12,6 +12,7 @@ while ``qpos``/``qvel`` are the new state (MuJoCo semantics); readouts lag one p
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -101,6 +102,11 @@ class GaitModel:
         return np.asarray(self.mj_model.jnt_range[jid], np.float32)
 
     @property
+    def segment_lengths(self) -> tuple[float, float]:
+        """(thigh, shank) [m]: hip -> knee and knee -> ankle joint offsets of the right leg."""
+        return segment_lengths(self.mj_model)
+
+    @property
     def harness_anchor_height(self) -> float:
         """Default harness rail height [m]: standing pelvis height + 0.7 m rest length +
         0.03 m pre-stretch (150 N, about 20 % of body weight at the standing pose)."""
@@ -124,6 +130,36 @@ class GaitModel:
         if qvel is not None:
             d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
         return _forward(self.mjx_model, d)
+
+
+def body_weight(mj_model) -> float:
+    """Total mass * G [N] of a MuJoCo model (the unit of every GRF sensor, :func:`sensors`)."""
+    return float(np.sum(mj_model.body_mass) * G)
+
+
+def segment_lengths(mj_model) -> tuple[float, float]:
+    """(thigh, shank) [m] of a gait2d model: the offsets of the bodies ``tibia_r`` (knee) in
+    the femur and ``calcn_r`` (ankle) in the tibia."""
+    ids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, b) for b in ("tibia_r", "calcn_r")]
+    return tuple(float(np.linalg.norm(mj_model.body_pos[i])) for i in ids)
+
+
+@dataclass(frozen=True)
+class BodyFacts:
+    """Facts of a model file that controllers and analyses use as defaults before any model
+    is loaded: body_weight [N], thigh and shank length [m] (see :func:`body_facts`)."""
+
+    body_weight: float
+    thigh: float
+    shank: float
+
+
+@functools.lru_cache(maxsize=8)
+def body_facts(name_or_path: str | Path = "gait2d") -> BodyFacts:
+    """:class:`BodyFacts` of ``models/<name>.xml`` (MuJoCo C model only, no MJX copy; cached).
+    gait2d (H0918): 731.15 N (74.53 kg), thigh 0.396 m, shank 0.43 m."""
+    m = mujoco.MjModel.from_xml_path(str(_resolve(name_or_path)))
+    return BodyFacts(body_weight(m), *segment_lengths(m))
 
 
 def _ids(m, objtype, names) -> np.ndarray:
@@ -186,7 +222,7 @@ def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = 
         toe_touch_adr=m.sensor_adr[sens["toe"]].astype(np.int32),
         lopt=lopt.astype(np.float32), lslack=lslack.astype(np.float32),
         fmax=np.asarray(fmax, np.float32), pennation=np.asarray(pen, np.float32),
-        body_weight=float(np.sum(m.body_mass) * G), stand_qpos=stand,
+        body_weight=body_weight(m), stand_qpos=stand,
         pelvis_body=int(pelvis), pelvis_ipos=m.body_ipos[pelvis].astype(np.float32),
         foot_geoms=_ids(m, O.mjOBJ_GEOM, ("heel_r", "toe_r", "heel_l", "toe_l")))
 

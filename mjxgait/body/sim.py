@@ -26,6 +26,7 @@ import numpy as np
 from mjxgait.body import model as mdl
 from mjxgait.core._mjx import mjx
 from mjxgait.core.batching import map_chunked
+from mjxgait.core.controller import Controller
 from mjxgait.core.types import Trajectory
 
 
@@ -146,7 +147,7 @@ def initial_data(gm: "mdl.GaitModel", cfg: SimConfig) -> mjx.Data:
     return gm.make_data(qpos=pose_qpos(gm, cfg.init_pose), qvel=qvel)
 
 
-def _stepper(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array):
+def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array):
     """The record-sample scan body ``record(carry, _) -> (carry, (row, aux_row, qpos))`` of
     one candidate with full parameter vector ``p``."""
     _, n_ticks, n_sub = cfg.counts(gm.timestep)
@@ -191,7 +192,7 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array):
     return record
 
 
-def rollout_start(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array,
+def rollout_start(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array,
                   data0: mjx.Data | None = None) -> _Carry:
     """The carry of one candidate at t = 0 (``data0`` default: :func:`initial_data`)."""
     if abs(ctrl.dt - cfg.control_dt) > 1e-9:
@@ -202,7 +203,7 @@ def rollout_start(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array,
                   jnp.float32(0.0), jnp.int32(0), d0.qpos[gm.pelvis_qpos[0]])
 
 
-def rollout_advance(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array, carry: _Carry,
+def rollout_advance(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array, carry: _Carry,
                     n_records: int):
     """Continue one candidate by ``n_records`` record samples (static int):
     ``(carry, (Trajectory, aux, qpos))`` with a leading time axis of n_records. Chaining
@@ -218,7 +219,7 @@ def rollout_metrics(gm: "mdl.GaitModel", cfg: SimConfig, carry: _Carry) -> Metri
         duration_s=jnp.float32(cfg.duration_s))
 
 
-def rollout(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array,
+def rollout(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array,
             data0: mjx.Data | None = None) -> RolloutResult:
     """Simulate one candidate. ``p``: full controller parameter vector (ctrl.spec.n_all,).
 
@@ -232,7 +233,7 @@ def rollout(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, p: jax.Array,
 
 
 @functools.lru_cache(maxsize=32)
-def make_rollout_fn(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, chunk: int = 0):
+def make_rollout_fn(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, chunk: int = 0):
     """Jitted ``P (B, n_all) -> RolloutResult`` with a leading batch axis on every leaf.
 
     ``chunk > 0`` evaluates the batch ``chunk`` candidates at a time (``lax.map`` with
@@ -243,7 +244,7 @@ def make_rollout_fn(gm: "mdl.GaitModel", ctrl: Any, cfg: SimConfig, chunk: int =
     return jax.jit(lambda P: map_chunked(one, P, chunk))
 
 
-def rollout_batch(gm, ctrl, cfg: SimConfig, P, chunk: int = 0) -> RolloutResult:
+def rollout_batch(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, P, chunk: int = 0) -> RolloutResult:
     """Batched rollout over full parameter vectors ``P`` of shape (B, n_all)."""
     P = jnp.asarray(P, jnp.float32)
     if P.ndim != 2 or P.shape[1] != ctrl.spec.n_all:

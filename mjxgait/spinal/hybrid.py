@@ -26,13 +26,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxgait.core.params import ParamSpec
+from mjxgait.spinal.controller import ControllerBase
 
 MERGES = ("max", "sum")
 GATES = ("none", "stance")
 
 
 @dataclass(frozen=True)
-class HybridController:
+class HybridController(ControllerBase):
     """cpg: a :class:`mjxgait.spinal.network.SpinalController` (no reflex of its own); reflex: a
     reflex controller whose spec names start with ``reflex.``; merge: "max" (thesis) or
     "sum" (u = clip(u_CPG + sens_sens u_reflex, 0, 1), an option for comparison); gate:
@@ -86,6 +87,19 @@ class HybridController:
     def mlr(self):
         return self.cpg.mlr
 
+    @property
+    def signal_names(self) -> tuple[str, ...]:
+        return self.cpg.signal_names
+
+    def rhythm_signal(self, aux: dict):
+        return self.cpg.rhythm_signal(aux)
+
+    def rhythm_frequency(self, p) -> float | None:
+        return self.cpg.rhythm_frequency(self.parts(p)[0])
+
+    def rhythm_law(self, sigma_s: float) -> float | None:
+        return self.cpg.rhythm_law(sigma_s)
+
     def parts(self, p):
         """(CPG vector, reflex vector) of a full hybrid vector ``p`` (n_all,)."""
         return p[self._idx[0]], p[self._idx[1]]
@@ -123,3 +137,13 @@ def make_muscle8_reflex(opts: dict, dt: float, mlr, sigma_s=None, gm=None) -> Hy
     rc = make_from_options(ropts, dt, gm)            # parameters named reflex.*
     cpg = make_controller("muscle8", dt=dt, mlr=mlr, sigma_s=sigma_s, reflex=False, **opts)
     return HybridController(cpg, rc, merge=merge, gate=gate)
+
+
+def from_config(opts: dict, ctx) -> HybridController:
+    """Registry factory (``controller.arch = "muscle8_reflex"``), see :func:`make_muscle8_reflex`."""
+    from mjxgait.core.errors import ConfigError
+    mlr = ctx.mlr()
+    try:
+        return make_muscle8_reflex(opts, ctx.dt, mlr, ctx.sigma_s, ctx.gm)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"controller.options for muscle8_reflex: {e}") from None

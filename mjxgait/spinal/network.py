@@ -59,9 +59,12 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from mjxgait.core.errors import ConfigError
+from mjxgait.spinal.controller import ControllerBase, rhythm_signal_of_rg
 from mjxgait.spinal.cpg import CPGDef, Link, cpg_layers, cpg_param_entries, cpg_sensory
 from mjxgait.spinal.mlr import MLRConfig
-from mjxgait.spinal.neurons import RGParams, RGState, rg_deriv, rg_vdp_deriv, rk4, sn
+from mjxgait.spinal.neurons import (RGParams, RGState, eq51_frequency, exteroceptors, rg_deriv,
+                                    rg_vdp_deriv, rk4)
 from mjxgait.core.params import Param, ParamSpec
 from mjxgait.core.types import MUSCLES_PER_LEG, N_MUSCLES, Sensors
 
@@ -267,8 +270,8 @@ def build_spec(arch: str, reflex_prefix: str | None = None):
 
 
 @dataclass(frozen=True)
-class SpinalController:
-    """Controller interface of :mod:`mjxgait.body.sim` for a CPG network (+ optional reflexes).
+class SpinalController(ControllerBase):
+    """:class:`~mjxgait.core.controller.Controller` of a CPG network (+ optional reflexes).
 
     State: ``{"rg": RGState with fields (2 legs, n_cpg, 2), "reflex": ReflexState | ()}``.
     aux: ``rg``, ``pf``, ``mn`` (2, n_cpg, 2) [leg, cpg (order of ``cpg_names``), (F, E)],
@@ -291,18 +294,29 @@ class SpinalController:
     def cpg_names(self) -> tuple[str, ...]:
         return tuple(c.name for c in self.cpgs)
 
+    # descriptive hooks (core.controller)
+    @property
+    def signal_names(self) -> tuple[str, ...]:
+        return self.cpg_names
+
+    def rhythm_signal(self, aux: dict):
+        return rhythm_signal_of_rg(aux)
+
+    def rhythm_law(self, sigma_s: float) -> float | None:
+        """Eq. 5.1 for the Eq. 2.7 RG (single_joint), else None."""
+        return eq51_frequency(sigma_s) if self.rg_model == "eq2.7" else None
+
     def _g(self, p):
-        idx = self.spec.index
-        return lambda name: p[idx(name)]
+        return self.spec.view(p).__getitem__
 
     def _reflex_ticks(self):
         from mjxgait.spinal.reflex import delay_ticks
         return delay_ticks(self.dt, dict(self.reflex_delays) if self.reflex_delays else None)
 
     def _reflex_p(self, p):
-        """The reflex parameters are the last len(reflex.PARAM_KEYS) entries of the spec."""
+        """The reflex vector (len(reflex.PARAM_KEYS),) in PARAM_KEYS order, read by name."""
         from mjxgait.spinal.reflex import PARAM_KEYS
-        return p[self.spec.n_all - len(PARAM_KEYS):]
+        return self.spec.view(p).vector([f"{self.reflex_prefix}.{k}" for k in PARAM_KEYS])
 
     def init(self, p):
         g = self._g(p)
@@ -320,7 +334,7 @@ class SpinalController:
 
     def _rg_params(self, g):
         n = len(self.cpgs)
-        get = lambda k, d=0.0: g(f"rg.{k}") if f"rg.{k}" in self.spec._index else jnp.float32(d)
+        get = lambda k, d=0.0: g(f"rg.{k}") if f"rg.{k}" in self.spec else jnp.float32(d)
         wc = jnp.stack([get("W_c") if c.contra else jnp.float32(0.0) for c in self.cpgs])
         full = lambda v: jnp.broadcast_to(v, (2, n))
         return RGParams(tau_m=full(get("tau_m")), tau_s=full(get("tau_s")),
@@ -352,13 +366,10 @@ class SpinalController:
 
         # exteroceptors (2,) per leg
         ext = {}
-        if "snf.alpha" in self.spec._index:
-            phi = sensors.trunk_angle + K_DT * sensors.trunk_angvel
-            fa, ft = g("snf.alpha"), g("snf.theta0")
-            ext["FF"] = jnp.broadcast_to(sn(phi, fa, ft), (2,))
-            ext["FB"] = jnp.broadcast_to(sn(-phi, fa, ft), (2,))
-            ext["GF"] = sn(sensors.grf_toe, g("sng.alpha"), g("sng.theta0"))
-            ext["GB"] = sn(sensors.grf_heel, g("sng.alpha"), g("sng.theta0"))
+        if "snf.alpha" in self.spec:
+            ext = exteroceptors(sensors, g("snf.alpha"), g("snf.theta0"), g("sng.alpha"),
+                                g("sng.theta0"), K_DT)
+            ext["FF"], ext["FB"] = (jnp.broadcast_to(ext[k], (2,)) for k in ("FF", "FB"))
         own = {}
         for c in self.cpgs:
             own[c.name] = cpg_sensory(c, g, _MIDX, sensors)
@@ -423,3 +434,13 @@ def make_controller(arch: str, *, dt: float = 0.005, mlr: MLRConfig | None = Non
                             right_only=arch == "single_joint",
                             reflex_prefix="reflex" if reflex else None,
                             reflex_delays=reflex_delays if reflex else None)
+
+
+def from_config(arch: str, opts: dict, ctx) -> SpinalController:
+    """Registry factory of the network ``arch`` (a key of :data:`ARCHS`): the MLR table and
+    ``mlr.sigma_s`` of ``ctx``, ``controller.options`` as keywords of :func:`make_controller`."""
+    mlr = ctx.mlr()
+    try:
+        return make_controller(arch, dt=ctx.dt, mlr=mlr, sigma_s=ctx.sigma_s, **opts)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"controller.options for {arch}: {e}") from None

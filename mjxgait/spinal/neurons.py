@@ -40,6 +40,7 @@ time below it), the Hebbian offset to +-500; slopes alpha >= 1e-3.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple, TypeVar
 
@@ -47,6 +48,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
+
+from mjxgait.core.types import Sensors
 
 _S = TypeVar("_S")     # an ODE state pytree (RGState, or any pytree of arrays)
 
@@ -199,6 +202,23 @@ def sn(phi: ArrayLike, alpha: ArrayLike, theta0: ArrayLike, alpha0: float = ALPH
     return jax.nn.sigmoid(a * (phi - (alpha0 / a + theta0)))
 
 
+def exteroceptors(sensors: Sensors, fall_alpha: ArrayLike, fall_theta0: ArrayLike, ground_alpha: ArrayLike,
+                  ground_theta0: ArrayLike, k_dt: ArrayLike) -> dict[str, jax.Array]:
+    """Exteroceptive sensory neurons (§3.4.2.5, Eq. 2.9 via :func:`sn`), shared by the CPG
+    networks and the reflex controller.
+
+    Fall SNs of the vestibular signal phi = trunk_angle + k_dt * trunk_angvel [rad] (trunk
+    lean forward-positive, ``k_dt`` [s] the derivative gain K_dt): ``FF = SN(phi)`` (falling
+    forward), ``FB = SN(-phi)``, shape () (one trunk); ground SNs of the toe / heel vertical
+    force [body weights]: ``GF``, ``GB``, shape (2,) [right, left]. ``fall_*``: SNF slope
+    [1/rad] and onset [rad]; ``ground_*``: SNG slope [1/BW] and onset [BW].
+    """
+    phi = sensors.trunk_angle + k_dt * sensors.trunk_angvel
+    return {"FF": sn(phi, fall_alpha, fall_theta0), "FB": sn(-phi, fall_alpha, fall_theta0),
+            "GF": sn(sensors.grf_toe, ground_alpha, ground_theta0),
+            "GB": sn(sensors.grf_heel, ground_alpha, ground_theta0)}
+
+
 def pf(rg: ArrayLike, w_rg: ArrayLike, inputs: ArrayLike, weights: ArrayLike, n_inputs: int, alpha: ArrayLike,
        theta: ArrayLike, alpha_mlr: ArrayLike, theta_mlr: ArrayLike) -> jax.Array:
     """Pattern-formation neuron, Eq. 2.10.
@@ -224,3 +244,10 @@ def mn(pf_out: ArrayLike, w_pf: ArrayLike, inputs: ArrayLike, weights: ArrayLike
     tot = w_pf * pf_out + jnp.sum(weights * inputs, axis=-1)
     I = tot / (n_inputs + 1.0)
     return jax.nn.sigmoid(jnp.maximum(alpha, 1e-3) * (I - theta))
+
+
+def eq51_frequency(sigma_s: float) -> float:
+    """RG frequency [Hz] of the single-joint law Eq. 5.1, sigma_s = 198.5 f^2 + 3.5, solved
+    for f (NaN below sigma_s = 3.5)."""
+    s = float(sigma_s)
+    return math.sqrt((s - 3.5) / 198.5) if s >= 3.5 else float("nan")

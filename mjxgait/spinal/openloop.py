@@ -16,8 +16,10 @@ from dataclasses import dataclass, field
 
 import jax.numpy as jnp
 
+from mjxgait.core.errors import ConfigError
 from mjxgait.core.params import Param, ParamSpec
 from mjxgait.core.types import MUSCLES_PER_LEG, Sensors
+from mjxgait.spinal.controller import ControllerBase
 
 # Rough stance/swing timing of each muscle in % of the cycle from right heel strike,
 # read off the human EMG (Falisse 2019 subject 1 and Perry's gait atlas); only starting
@@ -39,19 +41,25 @@ def openloop_spec(prefix: str = "ol") -> ParamSpec:
 
 
 @dataclass(frozen=True)
-class OpenLoopController:
-    """Controller interface (see mjxgait.body.sim): ignores sensors, state = ()."""
+class OpenLoopController(ControllerBase):
+    """:class:`~mjxgait.core.controller.Controller` that ignores sensors; state = ().
+
+    spec: :func:`openloop_spec` of ``prefix`` (any order: read by name); dt: tick [s].
+    aux: ``phase`` () right-leg cycle phase in [0, 1).
+    """
 
     dt: float = 0.005
     spec: ParamSpec = field(default_factory=openloop_spec)
+    prefix: str = "ol"
 
     def init(self, p):
         return ()
 
     def step(self, p, state, sensors: Sensors, t):
-        period = p[0]
-        q = p[1:].reshape(len(MUSCLES_PER_LEG), 4)
-        tonic, amp, onset, width = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        v = self.spec.view(p).sub(self.prefix)
+        period = v["period"]
+        q = lambda k: v.vector([f"{m}.{k}" for m in MUSCLES_PER_LEG])   # noqa: E731  (9,)
+        tonic, amp, onset, width = q("tonic"), q("amp"), q("onset"), q("width")
         phase_r = t / period
         out = []
         for leg_shift in (0.0, 0.5):               # right, then left (half a cycle later)
@@ -61,3 +69,14 @@ class OpenLoopController:
             out.append(tonic + amp * 0.5 * (1.0 + jnp.cos(jnp.pi * r)))
         u = jnp.clip(jnp.concatenate(out), 0.0, 1.0)
         return state, u, {"phase": jnp.mod(phase_r, 1.0)}
+
+    def rhythm_frequency(self, p) -> float:
+        """Burst rate 1 / period [Hz]."""
+        return 1.0 / float(self.spec.view(p)[f"{self.prefix}.period"])
+
+
+def from_config(opts: dict, ctx) -> OpenLoopController:
+    """Registry factory (``controller.arch = "openloop"``): no options."""
+    if opts:
+        raise ConfigError(f"controller.options: openloop takes none, got {sorted(opts)}")
+    return OpenLoopController(dt=ctx.dt)

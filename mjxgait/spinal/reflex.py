@@ -27,7 +27,8 @@ is the same"), with stance ``s_i``, load ``L_i`` and muscle force ``F`` (/Fmax),
   u = clip(S0_m + sum of arcs, 0, 1)   ("muscle groups receive excitation as a sum of inputs
   from each corresponding arc", §5.5), then each muscle is delayed by its loop delay.
 
-Sensory neurons (Eq. 2.9 with theta = alpha0/alpha + theta0, alpha0 = 6, §2.3.3.1):
+Sensory neurons (Eq. 2.9 with theta = alpha0/alpha + theta0, alpha0 = 6, §2.3.3.1; the
+network's :func:`mjxgait.spinal.neurons.exteroceptors`, here with K_dt a parameter):
   GB_i = SN(grf_heel_i), GF_i = SN(grf_toe_i) with the SNG pair; FF = SN(phi), FB = SN(-phi),
   phi = trunk_angle + K_dt * trunk_angvel (absolute lean, as the CPG's fall sensors), with the
   SNF pair. The thesis shares these SN parameters with the CPG network (§5.5); this module
@@ -48,15 +49,19 @@ FB -> TA), an approximation of Song & Geyer's separate sensor delays. ``delays=N
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mjxgait.body.model import body_facts
+from mjxgait.core.errors import ConfigError
 from mjxgait.core.params import Param, ParamSpec
 from mjxgait.core.types import MUSCLES_PER_LEG, N_MUSCLES, Sensors
+from mjxgait.spinal.controller import ControllerBase
+from mjxgait.spinal.neurons import exteroceptors
 
 # -- muscle groups (data) -------------------------------------------------------------------
 #: thesis §5.5 groups (OpenSim muscles listed there) -> H0918 muscle, plus GAS and BFSH.
@@ -76,9 +81,8 @@ GROUP_JOINT: dict[str, str] = {"HFL": "hip", "GLU": "hip", "HAM": "hip", "RF": "
 #: loop delays [s] (Geyer & Herr 2010: hip 5 ms, knee 10 ms, ankle 20 ms)
 DEFAULT_DELAYS: dict[str, float] = {"hip": 0.005, "knee": 0.010, "ankle": 0.020}
 
-ALPHA0 = 6.0         # Eq. 2.9 substitution theta = alpha0 / alpha + theta0 (§2.3.3.1)
 LOAD_MAX = 1.5       # [body weights] cap on the load factor of M3 (impact peaks)
-BODY_WEIGHT_N = 731.2  # H0918 total mass 74.53 kg * 9.81: converts Table B.2 SNG alpha [1/N]
+SNG_ALPHA_PER_N = 0.03  # Table B.2 SNG slope [1/N]; times the body weight [N] -> [1/BW]
 
 # -- parameters -------------------------------------------------------------------------------
 # (name, default, lower, upper, free, doc). Sources: [T] thesis, [GH] Geyer & Herr 2010,
@@ -88,7 +92,7 @@ _TABLE: tuple[tuple, ...] = (
     ("trunk.k_dt", 0.03, 0.0, 0.5, True, "K_dt: FF/FB = angle + K_dt*ang.vel [s] [T §3.4.2.5]"),
     ("stance.threshold", 0.05, 0.005, 0.5, True, "leg load of half stance [BW] [P]"),
     ("stance.width", 0.03, 0.002, 0.2, False, "half width of the stance blend [BW] [P]"),
-    ("sn_ground.alpha", 0.03 * BODY_WEIGHT_N, 1.0, 200.0, True,
+    ("sn_ground.alpha", None, 1.0, 200.0, True,       # default: reflex_spec(body_weight=...)
      "SNG slope [1/BW] = 0.03/N * body weight [T Table B.2]"),
     ("sn_ground.theta0", 0.0, -0.5, 1.0, True, "SNG theta0 [BW] [T Table B.2]"),
     ("sn_fall.alpha", 51.184, 1.0, 1000.0, True, "SNF slope [1/rad] [T Table B.2]"),
@@ -139,15 +143,21 @@ _KEY_INDEX = {k: i for i, k in enumerate(PARAM_KEYS)}
 STANDING_TA_LENGTH_MAX = 50.0
 
 
-def reflex_spec(prefix: str = "reflex", ta_length_max: float | None = None) -> ParamSpec:
+def reflex_spec(prefix: str = "reflex", ta_length_max: float | None = None,
+                body_weight: float | None = None) -> ParamSpec:
     """All reflex parameters, named ``{prefix}.{key}`` in :data:`PARAM_KEYS` order.
 
-    The full vector of this spec (``n_all`` = len(PARAM_KEYS)) is what
-    :func:`reflex_excitation` reads; when concatenated into a larger spec, pass the slice.
+    The full vector of this spec (``n_all`` = len(PARAM_KEYS)) in that order is what
+    :func:`reflex_excitation` reads; a larger spec gathers it by name
+    (``spec.view(p).vector([f"{prefix}.{k}" for k in PARAM_KEYS])``).
     ``ta_length_max``: replaces the upper bound of ``m5.ta_length`` (default: the table's).
+    ``body_weight`` [N]: converts the Table B.2 SNG slope (0.03/N) to body weights; default
+    the gait2d model's (:func:`mjxgait.body.model.body_facts`, 731.15 N).
     """
     pre = f"{prefix}." if prefix else ""
-    rows = [(k, d, lo, ta_length_max if (k == "m5.ta_length" and ta_length_max) else hi, fr, doc)
+    bw = body_facts().body_weight if body_weight is None else float(body_weight)
+    rows = [(k, SNG_ALPHA_PER_N * bw if d is None else d, lo,
+             ta_length_max if (k == "m5.ta_length" and ta_length_max) else hi, fr, doc)
             for k, d, lo, hi, fr, doc in _TABLE]
     return ParamSpec(tuple(Param(pre + k, float(d), float(lo), float(hi), bool(fr), doc)
                            for k, d, lo, hi, fr, doc in rows))
@@ -160,13 +170,7 @@ def _unpack(p) -> dict:
     return {k: p[..., i] for k, i in _KEY_INDEX.items()}
 
 
-# -- sensory neurons -----------------------------------------------------------------------
-def sensory_neuron(phi, alpha, theta0):
-    """Eq. 2.9 with theta = alpha0/alpha + theta0: 1 / (1 + exp(alpha (theta - phi)))."""
-    theta = ALPHA0 / alpha + theta0
-    return jax.nn.sigmoid(alpha * (phi - theta))
-
-
+# -- stance -----------------------------------------------------------------------------------
 def stance_from_grf(p, sensors: Sensors):
     """Smooth stance in [0, 1] per leg (2,) [right, left] from heel + toe force [BW].
 
@@ -238,11 +242,9 @@ def reflex_drive(p, sensors: Sensors, stance=None):
     L = sensors.muscle_length.reshape(2, -1)
     f = {g: F[:, i] for g, i in GROUP_INDEX.items()}
 
-    gb = sensory_neuron(sensors.grf_heel, q["sn_ground.alpha"], q["sn_ground.theta0"])   # (2,)
-    gf = sensory_neuron(sensors.grf_toe, q["sn_ground.alpha"], q["sn_ground.theta0"])
-    phi = sensors.trunk_angle + q["trunk.k_dt"] * sensors.trunk_angvel      # §3.4.2.5
-    ff = sensory_neuron(phi, q["sn_fall.alpha"], q["sn_fall.theta0"])       # fall forward
-    fb = sensory_neuron(-phi, q["sn_fall.alpha"], q["sn_fall.theta0"])      # fall backward
+    ext = exteroceptors(sensors, q["sn_fall.alpha"], q["sn_fall.theta0"], q["sn_ground.alpha"],
+                        q["sn_ground.theta0"], q["trunk.k_dt"])             # §3.4.2.5
+    gb, gf, ff, fb = ext["GB"], ext["GF"], ext["FF"], ext["FB"]             # (2,) (2,) () ()
     e = (sensors.trunk_angle - q["trunk.target"]) + q["trunk.k_dt"] * sensors.trunk_angvel
 
     glu_trunk = load * q["m3.glu_trunk"] * e                                # M3, signed
@@ -281,32 +283,57 @@ def reflex_excitation(p, state: ReflexState, sensors: Sensors, stance=None,
     return ReflexState(buf), u, aux
 
 
+def _standing_spec() -> ParamSpec:
+    return reflex_spec(ta_length_max=STANDING_TA_LENGTH_MAX)
+
+
 @dataclass(frozen=True)
-class ReflexController:
-    """Reflexes alone driving the body (thesis §5.5 standing balance).
+class ReflexController(ControllerBase):
+    """Reflexes alone driving the body (thesis §5.5 standing balance); a
+    :class:`~mjxgait.core.controller.Controller`.
 
     spec: :func:`reflex_spec` (``prefix``; default with ``ta_length_max =``
-    :data:`STANDING_TA_LENGTH_MAX`); dt: control tick [s]; delays: joint -> loop
-    delay [s] as a tuple of pairs (hashable) or None for no delay.
+    :data:`STANDING_TA_LENGTH_MAX`), in any order (read by name); dt: control tick [s];
+    delays: joint -> loop delay [s] as a tuple of pairs (hashable) or None for no delay.
+    aux: see :func:`reflex_drive`.
     """
 
-    spec: ParamSpec = reflex_spec(ta_length_max=STANDING_TA_LENGTH_MAX)
+    spec: ParamSpec = field(default_factory=_standing_spec)
     dt: float = 0.005
     delays: tuple[tuple[str, float], ...] | None = tuple(DEFAULT_DELAYS.items())
 
     def __post_init__(self):
-        bad = [n for n, k in zip(self.spec.names, PARAM_KEYS) if not n.endswith(k)]
-        if self.spec.n_all != len(PARAM_KEYS) or bad:
+        key = PARAM_KEYS[0]
+        pre = [n[:-len(key)] for n in self.spec.names if n.endswith(key)]
+        want = {f"{pre[0]}{k}" for k in PARAM_KEYS} if len(pre) == 1 else None
+        if self.spec.n_all != len(PARAM_KEYS) or set(self.spec.names) != want:
             raise ValueError("ReflexController.spec must be reflex_spec(prefix) (possibly with "
-                             f"fixed/defaults changed); mismatched entries: {bad[:5]}")
+                             "fixed/defaults changed or reordered)")
+        object.__setattr__(self, "_idx", self.spec.indices(pre[0] + k for k in PARAM_KEYS))
 
     @property
     def ticks(self) -> tuple[int, ...]:
         return delay_ticks(self.dt, dict(self.delays) if self.delays else None)
 
+    def _canonical(self, p):
+        """The vector in :data:`PARAM_KEYS` order (what :func:`reflex_excitation` reads)."""
+        return jnp.asarray(p)[..., self._idx]
+
     def init(self, p) -> ReflexState:
-        return reflex_init(p, self.ticks)
+        return reflex_init(self._canonical(p), self.ticks)
 
     def step(self, p, state: ReflexState, sensors: Sensors, t):
-        state, u, aux = reflex_excitation(p, state, sensors, None, self.ticks)
+        state, u, aux = reflex_excitation(self._canonical(p), state, sensors, None, self.ticks)
         return state, u, aux
+
+
+def from_config(opts: dict, ctx) -> ReflexController:
+    """Registry factory (``controller.arch = "reflex"``): option ``delays`` (bool, default
+    true); the SNG slope in body weights of the loaded model when ``ctx.gm`` is given."""
+    opts = dict(opts)
+    delays = opts.pop("delays", True)
+    if opts:
+        raise ConfigError(f"controller.options: reflex takes only 'delays', got {sorted(opts)}")
+    bw = None if ctx.gm is None else ctx.gm.body_weight
+    return ReflexController(spec=reflex_spec(ta_length_max=STANDING_TA_LENGTH_MAX, body_weight=bw),
+                            dt=ctx.dt, delays=tuple(DEFAULT_DELAYS.items()) if delays else None)

@@ -37,9 +37,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
+from mjxgait.core.errors import ConfigError
 from mjxgait.core.params import Param, ParamSpec
+from mjxgait.spinal.controller import ControllerBase
 from mjxgait.spinal.reflex import (DEFAULT_DELAYS, GROUP_INDEX, delay_buffer, delay_push, delay_ticks,
                      smooth_stance)
 from mjxgait.core.types import MUSCLES_PER_LEG, Sensors
@@ -108,19 +109,12 @@ def reflex_gait_spec(variant: str = "gh2010", prefix: str = "reflex") -> ParamSp
 
 
 def unpack(spec: ParamSpec, p) -> dict:
-    """Full vector (n_all,) -> {key without prefix: value}, read by name."""
+    """Full vector (n_all,) -> {key without prefix: value (...,)}, read by name."""
     p = jnp.asarray(p, jnp.float32)
     if p.shape[-1] != spec.n_all:
         raise ValueError(f"reflex_gait parameter vector has {p.shape[-1]} entries, expected {spec.n_all}")
-    return {n.split(".", 1)[1]: p[..., i] for i, n in enumerate(spec.names)}
-
-
-def segment_lengths(gm) -> tuple[float, float]:
-    """Thigh (hip -> knee) and shank (knee -> ankle) lengths [m] of a loaded GaitModel."""
-    import mujoco
-    m = gm.mj_model
-    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in ("tibia_r", "calcn_r")]
-    return tuple(float(np.linalg.norm(m.body_pos[i])) for i in ids)
+    v = spec.view(p)
+    return {n.split(".", 1)[1]: v[n] for n in spec.names}
 
 
 # -- GH2010 ---------------------------------------------------------------------------------------
@@ -170,10 +164,12 @@ class GaitReflexState(NamedTuple):
 
 
 @dataclass(frozen=True)
-class GaitReflexController:
-    """Reflex walking controller; ``step(p, state, sensors, t) -> (state, u (18,), aux)``.
+class GaitReflexController(ControllerBase):
+    """Reflex walking :class:`~mjxgait.core.controller.Controller`;
+    ``step(p, state, sensors, t) -> (state, u (18,), aux)``.
 
-    variant: "gh2010" | "sg2015"; spec: :func:`reflex_gait_spec` of that variant (default);
+    variant: "gh2010" | "sg2015"; spec: :func:`reflex_gait_spec` of that variant (default;
+    any order, read by name);
     dt: control tick [s]; delays: joint -> loop delay [s] pairs or None; thigh/shank: segment
     lengths [m] for the leg angle (experiment.py passes the model's).
     """
@@ -189,8 +185,8 @@ class GaitReflexController:
         ref = reflex_gait_spec(self.variant)
         if self.spec is None:
             object.__setattr__(self, "spec", ref)
-        keys = [n.split(".", 1)[-1] for n in self.spec.names]
-        want = [n.split(".", 1)[-1] for n in ref.names]
+        keys = sorted(n.split(".", 1)[-1] for n in self.spec.names)
+        want = sorted(n.split(".", 1)[-1] for n in ref.names)
         if keys != want:
             raise ValueError(f"GaitReflexController.spec must be reflex_gait_spec({self.variant!r}, "
                              "prefix) (possibly with fixed/defaults changed)")
@@ -235,7 +231,6 @@ class GaitReflexController:
 def make_from_options(opts: dict, dt: float, gm=None) -> GaitReflexController:
     """Controller from ``controller.options`` {variant: "gh2010"|"sg2015", delays: bool};
     segment lengths from ``gm`` (a GaitModel) when given. Bad options -> ConfigError."""
-    from mjxgait.core.errors import ConfigError
     opts = dict(opts)
     variant = opts.pop("variant", "gh2010")
     delays = opts.pop("delays", True)
@@ -245,6 +240,11 @@ def make_from_options(opts: dict, dt: float, gm=None) -> GaitReflexController:
         raise ConfigError(f"controller.options.variant must be one of {VARIANTS}, got {variant!r}")
     if not isinstance(delays, bool):
         raise ConfigError(f"controller.options.delays must be true/false, got {delays!r}")
-    thigh, shank = segment_lengths(gm) if gm is not None else (THIGH_LENGTH, SHANK_LENGTH)
+    thigh, shank = gm.segment_lengths if gm is not None else (THIGH_LENGTH, SHANK_LENGTH)
     return GaitReflexController(variant=variant, dt=dt, thigh=thigh, shank=shank,
                                 delays=tuple(DEFAULT_DELAYS.items()) if delays else None)
+
+
+def from_config(opts: dict, ctx) -> GaitReflexController:
+    """Registry factory (``controller.arch = "reflex_gait"``), see :func:`make_from_options`."""
+    return make_from_options(opts, ctx.dt, ctx.gm)
