@@ -33,6 +33,7 @@ from typing import Any
 
 from mjxgait.core.errors import ConfigError, ConfigWarning  # noqa: F401  (re-exported)
 from mjxgait.core.resources import sweeps_dir
+from mjxgait.spinal.registry import ARCH_NAMES
 
 SWEEPS_DIR = sweeps_dir()       # the package's copy in a wheel, else the repository's sweeps/
 
@@ -120,8 +121,7 @@ DEFAULTS: dict[str, Any] = {
 
 OPEN_TABLES = {"controller.options", "mlr.schedules", "objective.weights"}
 CHOICES = {
-    "controller.arch": ("openloop", "single_joint", "joint6", "muscle8", "phase4", "reflex",
-                        "reflex_gait", "muscle8_reflex"),
+    "controller.arch": ARCH_NAMES,              # mjxgait.spinal.registry
     "objective.signals": ("joints", "joints+emg", "joints+grf", "joints+emg+grf"),
     "optimizer.strategy": ("cma", "sep_cma"),
     "optimizer.bounds": ("reflect", "sigmoid"),

@@ -19,46 +19,22 @@ from mjxgait.body import model as mdl
 from mjxgait.analysis import objectives
 from mjxgait.body import sim
 from mjxgait.scenario.config import SWEEPS_DIR, Config, ConfigError
+from mjxgait.core.controller import Controller
 from mjxgait.core.params import ParamSpec
+from mjxgait.spinal import registry
 from mjxgait.analysis.reference import Reference, load_default_reference
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 from mjxgait.core.batching import map_chunked
 
 
-def make_controller_from_config(cfg: Config, gm: "mdl.GaitModel | None" = None):
-    """Controller named by ``controller.arch`` with ``controller.options`` and the MLR table
-    (``gm``: the loaded model, for controllers that need its geometry)."""
-    arch = cfg.controller.arch
-    dt = cfg.sim.control_dt
-    opts = dict(cfg.controller.options)
-    if arch == "openloop":
-        from mjxgait.spinal.openloop import OpenLoopController
-        if opts:
-            raise ConfigError(f"controller.options: openloop takes none, got {sorted(opts)}")
-        return OpenLoopController(dt=dt)
-    if arch == "reflex":
-        from mjxgait.spinal.reflex import DEFAULT_DELAYS, ReflexController
-        delays = opts.pop("delays", True)
-        if opts:
-            raise ConfigError(f"controller.options: reflex takes only 'delays', got {sorted(opts)}")
-        return ReflexController(dt=dt, delays=tuple(DEFAULT_DELAYS.items()) if delays else None)
-    if arch == "reflex_gait":
-        from mjxgait.spinal.reflex_gait import make_from_options
-        return make_from_options(opts, dt, gm)
-    from mjxgait.spinal.mlr import MLRConfig
-    from mjxgait.spinal.network import make_controller
-    try:
-        mlr = MLRConfig.from_dict(cfg.mlr.schedules)
-    except ValueError as e:
-        raise ConfigError(f"mlr.schedules: {e}") from None
+def make_controller_from_config(cfg: Config, gm: "mdl.GaitModel | None" = None) -> Controller:
+    """Controller named by ``controller.arch``, built by its factory in
+    :data:`mjxgait.spinal.registry.REGISTRY` from ``controller.options``, the control tick, the
+    MLR table and ``gm`` (the loaded model, for controllers that need its geometry)."""
     sigma = cfg.mlr.sigma_s
-    try:
-        if arch == "muscle8_reflex":
-            from mjxgait.spinal.hybrid import make_muscle8_reflex
-            return make_muscle8_reflex(opts, dt, mlr, sigma if sigma > 0 else None, gm)
-        return make_controller(arch, dt=dt, mlr=mlr, sigma_s=sigma if sigma > 0 else None, **opts)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"controller.options for {arch}: {e}") from None
+    ctx = registry.BuildContext(dt=cfg.sim.control_dt, schedules=cfg.mlr.schedules,
+                                sigma_s=sigma if sigma > 0 else None, gm=gm)
+    return registry.make(cfg.controller.arch, cfg.controller.options, ctx)
 
 
 def xcorr_signal_names(cfg: Config, reference: Reference) -> tuple[str, ...]:
@@ -75,7 +51,7 @@ def xcorr_signal_names(cfg: Config, reference: Reference) -> tuple[str, ...]:
 class Experiment:
     cfg: Config
     gm: mdl.GaitModel
-    ctrl: object
+    ctrl: Controller
     spec: ParamSpec            # controller spec with the config's free/fixed choice
     sim_cfg: sim.SimConfig
     reference: Reference
