@@ -17,18 +17,17 @@ from mjxgait.output import plots
 from mjxgait.output import plots_gait
 from mjxgait.scenario.experiment import Experiment
 from mjxgait.analysis.reference import load_default_reference
-from mjxgait.analysis.rhythm import constant_segments, dominant_frequency, eq51_frequency, segment_frequencies, upward_crossings
+from mjxgait.analysis.rhythm import constant_segments, dominant_frequency, segment_frequencies, upward_crossings
 from mjxgait.output.render import render_video
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 
 
-def rg_signal(aux: dict) -> np.ndarray | None:
+def rg_signal(ctrl, aux: dict) -> np.ndarray | None:
     """Right-leg first CPG (the hip CPG in every architecture): flexor minus extensor
-    half-centre output (T,), or None without an RG."""
-    if "rg" not in aux:
-        return None
-    rg = np.asarray(aux["rg"])                           # (T, 2 legs, n_cpg, 2 [F, E])
-    return rg[:, 0, 0, 0] - rg[:, 0, 0, 1]
+    half-centre output (T,) from the controller's ``rhythm_signal`` hook, or None without
+    an RG."""
+    fe = ctrl.rhythm_signal(aux)                         # (T, 2 [F, E]) or None
+    return None if fe is None else fe[:, 0] - fe[:, 1]
 
 
 def segment_summary(ex: Experiment, ev: dict, *, settle_s: float = 3.0) -> list[dict] | None:
@@ -39,15 +38,14 @@ def segment_summary(ex: Experiment, ev: dict, *, settle_s: float = 3.0) -> list[
     speed use the segment after ``settle_s``. None without a sigma_s schedule."""
     res = ev["res"]
     aux, tr = res.aux, res.traj
-    if "sigma_s" not in aux or "rg" not in aux:
+    rg = rg_signal(ex.ctrl, aux)
+    if "sigma_s" not in aux or rg is None:
         return None
     t = np.asarray(tr.t, np.float64)
     segs = constant_segments(t, np.asarray(aux["sigma_s"]))
     if not segs:
         return None
     alive = np.asarray(tr.alive, bool)
-    eq27 = getattr(ex.ctrl, "rg_model", None) == "eq2.7"
-    rg = rg_signal(aux)
     hip = np.asarray(tr.joint_angle)[:, 0]
     f_rg = segment_frequencies(t, rg, segs, settle_s=settle_s, mask=alive)
     f_rg_fft = segment_frequencies(t, rg, segs, settle_s=settle_s, method="fft", mask=alive)
@@ -60,7 +58,7 @@ def segment_summary(ex: Experiment, ev: dict, *, settle_s: float = 3.0) -> list[
         i = np.nonzero(seg)[0]
         prog = float(px[i[-1]] - (px[i[0] - 1] if i[0] > 0 else px[0])) if len(i) else float("nan")
         out.append(dict(
-            t0=t0, t1=t1, sigma_s=sig, f_eq51_hz=eq51_frequency(sig) if eq27 else None,
+            t0=t0, t1=t1, sigma_s=sig, f_eq51_hz=ex.ctrl.rhythm_law(sig),
             f_rg_hz=f_rg[k], f_rg_fft_hz=f_rg_fft[k], f_hip_hz=f_hip[k],
             progress_m=prog,
             mean_speed_m_s=float(np.mean(vx[seg])) if seg.any() else float("nan"),
@@ -75,14 +73,14 @@ def _f(x) -> float | None:
 
 
 def cpg_frequency(ex: Experiment, aux: dict, theta_full: np.ndarray, skip: int) -> float:
-    """Rhythm frequency of the controller: first RG half-centre for spinal networks, the
-    burst period for the open-loop controller."""
-    if "rg" in aux:
-        rg = np.asarray(aux["rg"]).reshape(np.asarray(aux["rg"]).shape[0], -1)
-        return dominant_frequency(rg[:, 0], ex.sim_cfg.record_dt, skip)
-    if ex.cfg.controller.arch == "openloop":
-        return 1.0 / float(theta_full[0])
-    return float("nan")
+    """Rhythm frequency [Hz] of the controller: the dominant frequency of the right-leg
+    first RG flexor half-centre (``rhythm_signal``) for networks, else the one the
+    parameters fix (``rhythm_frequency``, e.g. the open-loop burst rate), else NaN."""
+    fe = ex.ctrl.rhythm_signal(aux)
+    if fe is not None:
+        return dominant_frequency(fe[:, 0], ex.sim_cfg.record_dt, skip)
+    f = ex.ctrl.rhythm_frequency(theta_full)
+    return float("nan") if f is None else f
 
 
 def evaluate_one(ex: Experiment, theta, say=None) -> dict:
@@ -184,18 +182,18 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
                                                 skip_s=ex.cfg.objective.skip_s))
         figs["muscles"] = plots.muscles(t, tr.excitation, tr.activation, out / "muscles.png")
         p = plots.controller_signals(t, res.aux, out / "controller_signals.png",
-                                     getattr(ex.ctrl, "cpg_names", None))
+                                     ex.ctrl.signal_names or None)
         if p is not None:
             figs["controller_signals"] = p
-        rg = rg_signal(res.aux)
+        rg = rg_signal(ex.ctrl, res.aux)
         if rg is not None:
-            rgr = np.asarray(res.aux["rg"])[:, 0, 0]
+            rgr = ex.ctrl.rhythm_signal(res.aux)             # (T, 2 [F, E])
             ja = np.asarray(tr.joint_angle)[:, 0]
             marks = [s["t0"] for s in segments[1:]] if segments else []
             figs["phase_diagrams"] = plots.phase_diagrams(
                 t, ja, np.gradient(ja, ex.sim_cfg.record_dt), rgr[:, 0], rgr[:, 1], tr.alive,
                 out / "phase_diagrams.png", marks=marks,
-                cpg_name=(getattr(ex.ctrl, "cpg_names", None) or ("hip",))[0])
+                cpg_name=(ex.ctrl.signal_names or ("hip",))[0])
         if segments:
             tc = upward_crossings(rg, ex.sim_cfg.record_dt, t0=float(t[0]))
             figs["segment_frequencies"] = plots.segment_frequencies(
