@@ -172,3 +172,19 @@ def test_bad_shapes(ref, batch):
         xcorr(batch[:, :3], ref, DT, PERIODS, NSH)
     with pytest.raises(ValueError, match="window"):
         xcorr(batch, ref, DT, PERIODS, NSH, skip_s=100.0)
+
+
+def test_periodic_interp_one_implementation_numpy_and_jax():
+    """reference.periodic_interp serves NumPy (float64) and JAX (float32, jit) alike and
+    equals np.interp on the wrapped cycle, also for a non-uniform sample grid."""
+    r = np.random.default_rng(0)
+    x = r.normal(size=(3, 17))
+    ph = r.uniform(-2.0, 3.0, 50)
+    want = np.stack([np.interp(np.mod(ph, 1.0), np.arange(18) / 17, np.r_[row, row[0]]) for row in x])
+    np.testing.assert_allclose(periodic_interp(x, ph), want, atol=1e-12)
+    got = jax.jit(periodic_interp)(jnp.asarray(x, jnp.float32), jnp.asarray(ph, jnp.float32))
+    assert got.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(got), want, atol=2e-5)
+    po = np.sort(r.uniform(0.0, 1.0, 17))
+    want2 = np.stack([np.interp(np.mod(ph, 1.0), np.r_[po, po[0] + 1], np.r_[row, row[0]]) for row in x])
+    np.testing.assert_allclose(periodic_interp(x, ph, po), want2, atol=1e-12)

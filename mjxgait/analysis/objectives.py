@@ -45,6 +45,7 @@ import numpy as np
 from mjxgait.analysis import gait
 from mjxgait.analysis import gait_costs
 from mjxgait.analysis import score
+from mjxgait.analysis.reference import periodic_interp
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 
 TERMS = ("xcorr", "distance", "speed", "work", "optimval", "alive", "speed_target", "period_target",
@@ -141,7 +142,7 @@ def pattern_rmse(traj, reference, names, period, phase, *, dt: float, skip_s: fl
     t = dt * (1 + jnp.arange(sig.shape[-1], dtype=jnp.float32))
     period = jnp.maximum(jnp.asarray(period, jnp.float32), 1e-3)
     ph = (t[None, :] - jnp.asarray(phase, jnp.float32)[:, None]) / period[:, None]     # (B, T)
-    pat = jax.vmap(lambda p: score.periodic_lookup(ref, p))(ph)             # (B, S, T)
+    pat = jax.vmap(lambda p: periodic_interp(ref, p))(ph)                   # (B, S, T)
     m = gait_costs.sample_mask(traj, skip_s, dt)                            # (B, T)
     err2 = jnp.mean((sig - pat) ** 2, axis=1)
     return jnp.sqrt(jnp.sum(err2 * m, -1) / jnp.maximum(jnp.sum(m, -1), 1.0))
@@ -155,8 +156,19 @@ def foot_load(traj, skip_s: float = 0.0, dt: float | None = None) -> jnp.ndarray
     return gait_costs.masked_mean(g, gait_costs.sample_mask(traj, skip_s, dt))
 
 
-def evaluate(traj, weights: dict, *, reference=None, target_speed: float = 1.3175,
-             target_period: float = 1.0464, fail_fitness: float = -1e6, dt: float | None = None,
+def reference_targets(reference=None) -> tuple[float, float]:
+    """(speed [m/s], stride time [s]) of the human reference: those of ``reference`` when it
+    is a :class:`~mjxgait.analysis.reference.Reference` with finite values, else of the
+    shipped default (Falisse 2019 subject 1: 1.3175 m/s, 1.0464 s)."""
+    from mjxgait.analysis.reference import Reference, load_default_reference
+    r = reference if isinstance(reference, Reference) else None
+    if r is None or not (np.isfinite(r.speed_m_s) and np.isfinite(r.stride_time_s)):
+        r = load_default_reference()
+    return float(r.speed_m_s), float(r.stride_time_s)
+
+
+def evaluate(traj, weights: dict, *, reference=None, target_speed: float | None = None,
+             target_period: float | None = None, fail_fitness: float = -1e6, dt: float | None = None,
              xcorr_kw: dict | None = None, target_foot_load: float = TARGET_FOOT_LOAD,
              cost_kw: dict | None = None):
     """Weighted composite fitness (higher = better) and every term separately.
@@ -164,13 +176,17 @@ def evaluate(traj, weights: dict, *, reference=None, target_speed: float = 1.317
     Returns ``(fitness (B,), terms)`` where ``terms`` maps each computed term name (see
     module table; all cheap terms always, xcorr terms when weighted or a reference given)
     to a (B,) array; ``terms["fell"]`` is also included. Defaults of the targets are the
-    falisse2019 subject's speed and stride time. ``cost_kw``: keyword arguments of
+    reference's speed and stride time (:func:`reference_targets`; ``None`` = those). ``cost_kw``: keyword arguments of
     :func:`mjxgait.analysis.gait_costs.cost_terms` (``joint_range`` enables ``limit``).
     """
     unknown = set(weights) - set(TERMS)
     if unknown:
         raise ValueError(f"unknown objective terms {sorted(unknown)}; known: {list(TERMS)}")
     dt = _dt(traj, dt)
+    if target_speed is None or target_period is None:
+        ref_speed, ref_period = reference_targets(reference)
+        target_speed = ref_speed if target_speed is None else target_speed
+        target_period = ref_period if target_period is None else target_period
     d = distance_walked(traj)
     w = positive_work(traj, dt)
     sp = d / (traj.alive.shape[-1] * dt)

@@ -32,7 +32,9 @@ import os
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 DATA_DIR = Path(__file__).resolve().parents[1] / "data"
 DEFAULT_REFERENCE_FILE = DATA_DIR / "reference_default.npz"
@@ -197,17 +199,33 @@ def load_mot(path) -> dict[str, np.ndarray]:
 
 
 # ------------------------------------------------------------------- §4.2 preprocessing
-def periodic_interp(x: np.ndarray, phase_new: np.ndarray, phase_old=None) -> np.ndarray:
-    """Periodic linear interpolation along the last axis. ``x`` (..., n) sampled at
-    ``phase_old`` (default uniform ``arange(n)/n``) in [0, 1); returns (..., len(phase_new))."""
-    x = np.asarray(x, dtype=np.float64)
+def periodic_interp(x: ArrayLike, phase_new: ArrayLike,
+                    phase_old: ArrayLike | None = None) -> np.ndarray | jax.Array:
+    """Periodic linear interpolation along the last axis, the one implementation used by the
+    reference preprocessing (NumPy, float64), the cross-correlation pattern bank and
+    ``pattern_rmse`` (JAX, jit/vmap-traceable, float32) and the plots' reference overlay.
+
+    ``x`` (..., n): one cycle sampled at ``phase_old`` (n,) increasing in [0, 1) (default the
+    uniform grid ``arange(n)/n``); ``phase_new`` (*P) any real, taken mod 1 -> (..., *P).
+    With NumPy inputs the result is NumPy float64; a JAX array (or tracer) in ``x`` or
+    ``phase_new`` gives a JAX array in ``x``'s dtype. Between samples k and k+1 (the last
+    wraps to the first) the value is (1 - f) x[k] + f x[k+1], f the fraction of the way.
+    """
+    use_jax = isinstance(x, jax.Array) or isinstance(phase_new, jax.Array)
+    xp = jnp if use_jax else np
+    if not use_jax:
+        x, phase_new = np.asarray(x, np.float64), np.asarray(phase_new, np.float64)
     n = x.shape[-1]
-    po = np.arange(n) / n if phase_old is None else np.asarray(phase_old, np.float64)
-    pn = np.mod(np.asarray(phase_new, np.float64), 1.0)
-    xp = np.concatenate([po, [po[0] + 1.0]])
-    flat = x.reshape(-1, n)
-    out = np.stack([np.interp(pn, xp, np.concatenate([r, r[:1]])) for r in flat])
-    return out.reshape(x.shape[:-1] + (pn.shape[0],))
+    u = xp.mod(phase_new, 1.0)
+    if phase_old is None:
+        pos = u * n                                          # fractional sample index
+    else:
+        po = np.asarray(phase_old, np.float64)
+        pos = xp.interp(u, np.concatenate([po, [po[0] + 1.0]]), np.arange(n + 1.0))
+    i0 = xp.floor(pos)
+    f = pos - i0
+    i0 = i0.astype(np.int32) % n
+    return x[..., i0] * (1 - f) + x[..., (i0 + 1) % n] * f
 
 
 def resample_uniform(t: np.ndarray, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -2,7 +2,7 @@
 
 For every candidate period P (``periods``, s) and time shift t0 = j P / n_shifts
 (j = 0..n_shifts-1) a *pattern* is built by repeating the reference cycle:
-``pattern(t) = ref(((t - t0) / P) mod 1)`` (periodic linear interpolation), i.e. the
+``pattern(t) = ref(((t - t0) / P) mod 1)`` (periodic linear interpolation, :func:`mjxgait.analysis.reference.periodic_interp`), i.e. the
 reference's phase 0 (right initial contact) falls at t0 + k P. Sample k of a simulated
 signal is at ``t = t_start + k dt``; only samples with ``t >= t_start + skip_s`` (after the
 start-up transient) enter the window.
@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike
 
-from mjxgait.analysis.reference import Reference
+from mjxgait.analysis.reference import Reference, periodic_interp
 from mjxgait.core.batching import map_chunked
 
 RefLike = Reference | ArrayLike     # a Reference or its mean cycle (S, n_ref)
@@ -58,17 +58,6 @@ def _as_array(reference: RefLike) -> jax.Array:
     return jnp.asarray(reference, jnp.float32)
 
 
-def periodic_lookup(ref: jax.Array, phase: jax.Array) -> jax.Array:
-    """ref (S, n_ref) on the uniform grid arange(n_ref)/n_ref; phase (...) any real ->
-    (S, ...) periodic linear interpolation."""
-    n = ref.shape[-1]
-    x = jnp.mod(phase, 1.0) * n
-    i0 = jnp.floor(x)
-    f = x - i0
-    i0 = i0.astype(jnp.int32) % n
-    return ref[:, i0] * (1 - f) + ref[:, (i0 + 1) % n] * f
-
-
 def _normalise(x: jax.Array, axis: int = -1) -> jax.Array:
     """Zero-mean, unit-norm along ``axis`` (same shape)."""
     x = x - jnp.mean(x, axis=axis, keepdims=True)
@@ -93,7 +82,7 @@ def pattern_bank(reference: RefLike, dt: float, periods: ArrayLike, n_shifts: in
     t = t_start + (k0 + jnp.arange(n_samples - k0, dtype=jnp.float32)) * dt          # (W,)
     frac = jnp.arange(n_shifts, dtype=jnp.float32) / n_shifts                          # (H,)
     ph = t[None, None, :] / periods[:, None, None] - frac[None, :, None]               # (P, H, W)
-    pat = periodic_lookup(ref, ph)                                                     # (S, P, H, W)
+    pat = periodic_interp(ref, ph)                                                     # (S, P, H, W)
     return _normalise(pat.reshape(ref.shape[0], -1, t.shape[0]))
 
 

@@ -10,6 +10,7 @@ import matplotlib
 import matplotlib.pyplot as plt   # the backend is the CLI's choice (MPLBACKEND=Agg), not set here
 import numpy as np
 
+from mjxgait.analysis.reference import periodic_interp
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES, MUSCLES_PER_LEG
 
 
@@ -37,14 +38,8 @@ def score_history(history: np.ndarray, columns: list[str], path) -> Path:
 
 def reference_overlay(t, sim, ref_mean, ref_std, period, phase):
     """Reference mean/std laid over time at the detected period [s] and phase shift [s]."""
-    n = ref_mean.shape[-1]
-    x = np.mod(t / period - phase / period, 1.0) * n
-    i0 = np.floor(x).astype(int) % n
-    f = x - np.floor(x)
-    i1 = (i0 + 1) % n
-    m = ref_mean[..., i0] * (1 - f) + ref_mean[..., i1] * f
-    s = ref_std[..., i0] * (1 - f) + ref_std[..., i1] * f
-    return m, s
+    ph = np.asarray(t) / period - phase / period
+    return periodic_interp(ref_mean, ph), periodic_interp(ref_std, ph)
 
 
 def joint_angles(t, joint_angle, alive, reference, period, phase, path) -> Path:
