@@ -107,16 +107,16 @@ def test_reordering_the_spec_changes_nothing(arch):
     aux: controllers read parameters by name only."""
     c = build(arch)
     rng = np.random.default_rng(len(arch))
-    perms = {}
 
     def perm_of(spec):
         perm = rng.permutation(spec.n_all)
-        assert np.any(perm != np.arange(spec.n_all))
-        perms[spec.names] = perm
+        if spec.n_all > 1 and np.all(perm == np.arange(spec.n_all)):
+            perm = np.roll(perm, 1)
         return ParamSpec(tuple(spec.params[i] for i in perm))
 
     cp = permuted(c, perm_of)
-    assert sorted(cp.spec.names) == sorted(c.spec.names) and cp.spec.names != c.spec.names
+    assert sorted(cp.spec.names) == sorted(c.spec.names)
+    assert cp.spec.names != c.spec.names or c.spec.n_all == 1
     p = random_params(c.spec, 1)
     p_perm = p[c.spec.indices(cp.spec.names)]
     a, b = run(c, p), run(cp, p_perm)
