@@ -1,0 +1,122 @@
+"""A sensitivity problem from a config: the batched measure function of
+:mod:`mjxgait.analysis.smooth_measures` on an :class:`~mjxgait.scenario.experiment.Experiment`,
+the parameters it is differentiated by, and how config scalars become parameters.
+
+sigma_s as a parameter. Every spinal network reads its frequency gain from the parameter
+``rg.sigma_s`` unless the MLR supplies sigma_s (:mod:`mjxgait.spinal.network`,
+``SpinalController.step``): the config key ``mlr.sigma_s`` > 0 (a constant, as in
+``single_joint``: 75) or a schedule ``mlr.schedules.sigma_s``. With the constant, the
+parameter is ignored and its derivative is 0 by construction, which is not what a
+researcher asking for d/d sigma_s means. :func:`lift_config` therefore *lifts* the
+constant into the parameter: the config is rebuilt with ``mlr.sigma_s = 0`` and the point
+gets ``rg.sigma_s`` = the config's value (the same controller: the step uses the
+parameter exactly where it used the MLR value), and ``rg.sigma_s`` is freed if the config
+fixed it (``controller.fixed``). A sigma_s *schedule* cannot be lifted (it is a function of time); then
+``rg.sigma_s`` is reported in :attr:`Problem.inert`.
+"""
+from __future__ import annotations
+
+import copy
+import functools
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from mjxgait.analysis.smooth_measures import available_measures, smooth_measures, window_start
+from mjxgait.core.errors import ConfigError
+from mjxgait.scenario.experiment import Experiment, build_experiment
+
+SIGMA_PARAM = "rg.sigma_s"
+#: diagnostic columns appended to every measure vector (not differentiated in reports)
+DIAGNOSTICS = ("peak_foot_load_bw", "failed")
+RG_ARCHS = ("single_joint", "joint6", "muscle8", "phase4", "muscle8_reflex")
+
+
+def lift_config(cfg: dict) -> tuple[dict, dict]:
+    """(config to build, lifted) where lifted = {"mlr.sigma_s": {"param": "rg.sigma_s",
+    "value": v}} when a constant ``mlr.sigma_s`` = v > 0 of a spinal network was turned
+    into the parameter (module doc), else {}. The input config is not changed."""
+    if cfg["controller"]["arch"] not in RG_ARCHS or not cfg["mlr"]["sigma_s"] > 0:
+        return cfg, {}
+    out = copy.deepcopy(cfg)
+    v = float(out["mlr"]["sigma_s"])
+    out["mlr"]["sigma_s"] = 0.0
+    c = out["controller"]
+    if SIGMA_PARAM in c["fixed"]:
+        c["fixed"] = [n for n in c["fixed"] if n != SIGMA_PARAM]
+    return out, {"mlr.sigma_s": {"param": SIGMA_PARAM, "value": v}}
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """ex: the experiment (lifted config); lifted: see :func:`lift_config`; measures: the
+    measure names (columns 0..M-1 of :meth:`evaluate`, then :data:`DIAGNOSTICS`);
+    inert: free parameters the controller ignores (derivative 0 by construction)."""
+
+    ex: Experiment
+    lifted: dict
+    measures: tuple[str, ...]
+    inert: tuple[str, ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.ex.spec.free_names
+
+    @property
+    def ranges(self) -> np.ndarray:
+        """(n_free,) upper - lower bound of each free parameter [parameter units]."""
+        return (self.ex.spec.upper() - self.ex.spec.lower()).astype(np.float32)
+
+    def point(self, theta) -> np.ndarray:
+        """A free vector with the lifted config values put in (e.g. rg.sigma_s = 75)."""
+        theta = np.array(theta, np.float32)
+        for d in self.lifted.values():
+            theta[self.names.index(d["param"])] = d["value"]
+        return theta
+
+    def evaluate(self, theta):
+        """theta (B, n_free) -> (B, M + 2): the smooth measures, then the peak per-foot
+        vGRF [BW] over the alive samples after skip_s and 1.0 for a failed (non-finite)
+        rollout. Measures of a failed rollout are NaN. Pure, traceable (jvp, vmap)."""
+        ex, o = self.ex, self.ex.cfg["objective"]
+        dt = ex.sim_cfg.record_dt
+        res = ex.rollout(theta)
+        m = smooth_measures(res.traj, res.aux, ex.reference, dt=dt, skip_s=o["skip_s"],
+                            signals=ex.signals, periods=ex.periods, n_shifts=o["n_shifts"],
+                            names=self.measures)
+        failed = res.metrics.failed
+        m = jnp.where(failed[:, None], jnp.nan, m)
+        k0 = window_start(o["skip_s"], dt)
+        F = (res.traj.grf_heel + res.traj.grf_toe)[:, k0:]             # (B, W, 2)
+        alive = res.traj.alive[:, k0:, None]
+        peak = jnp.max(jnp.where(alive, F, 0.0), axis=(1, 2))
+        return jnp.concatenate([m, peak[:, None], failed[:, None].astype(m.dtype)], -1)
+
+    @functools.cached_property
+    def evaluate_jit(self):
+        import jax
+        return jax.jit(self.evaluate)
+
+
+def build_problem(cfg: dict, measures=None) -> Problem:
+    """Problem of a validated config (:func:`mjxgait.scenario.config.load_config`);
+    ``measures``: names (default every measure the controller has). Raises ConfigError
+    for unknown measure names."""
+    built, lifted = lift_config(cfg)
+    ex = build_experiment(built)
+    has_rg = getattr(ex.ctrl, "rg_model", None) is not None
+    avail = available_measures(has_rg)
+    if measures is None:
+        measures = avail
+    else:
+        measures = tuple(measures)
+        bad = [m for m in measures if m not in avail]
+        if bad:
+            raise ConfigError(f"unknown measure(s) {bad} for {cfg['name']}; known: {', '.join(avail)}")
+        if not measures:
+            raise ConfigError("no measures selected")
+    sched = cfg["mlr"]["schedules"].get("sigma_s") if isinstance(cfg["mlr"]["schedules"], dict) else None
+    inert = (SIGMA_PARAM,) if (has_rg and sched is not None and not lifted
+                               and SIGMA_PARAM in ex.spec.free_names) else ()
+    return Problem(ex, lifted, tuple(measures), inert)
