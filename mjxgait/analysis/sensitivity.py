@@ -12,13 +12,16 @@ their spread (:class:`Sensitivity`: mean, std, standard error std / sqrt(S)).
 
 Estimators:
 
-* ``fwd`` (:func:`fwd_sensitivity`): forward mode. For every seed s a point
-  u_s = u0 + sigma eta_s (eta_s ~ N(0, I_D)) and the exact Jacobian column of every
-  parameter there, one ``jax.jvp`` per (point, parameter). The mean over seeds is a
+* ``fwd`` (:func:`fwd_sensitivity`): forward mode. For every seed s an antithetic pair of
+  points u0 +- sigma eta_s (eta_s ~ N(0, I_D)) and the exact Jacobian column of every
+  parameter at both, one ``jax.jvp`` per (point, parameter); the seed's estimate is the
+  pair's mean (the first-order term of the Jacobian's change cancels, so the seeds scatter
+  by O(sigma^2) about the smoothed gradient instead of O(sigma)). The mean over seeds is a
   Monte-Carlo estimate of the gradient of the Gaussian-smoothed measure
   E f(u0 + sigma eta) (for a differentiable f; Nesterov & Spokoiny 2017, "Random gradient-free
   minimization of convex functions", Found. Comput. Math. 17:527); ``sigma = 0`` is the plain derivative (all seeds equal, zero
-  spread). Cost: S D jvps (about 2-4 rollouts each). Exact where the rollout is smooth;
+  spread; computed once). Cost: (2 S + 1) D jvps (about 2-4 rollouts each; the extra D give
+  the unsmoothed derivative at theta0), D when sigma = 0. Exact where the rollout is smooth;
   through ground contact the tangent explodes (``choose_estimator``).
 * ``es`` (:func:`es_sensitivity`): antithetic Gaussian smoothing, zeroth order
   (Salimans et al. 2017, arXiv:1703.03864; Nesterov & Spokoiny 2017):
@@ -138,18 +141,23 @@ def fwd_sensitivity(f: Callable, theta0, scale, wrt, *, sigma: float = DEFAULT_S
     key = jax.random.PRNGKey(0) if key is None else key
     S, D, n = int(seeds), len(wrt), len(theta0)
     eta = np.asarray(jax.random.normal(key, (S, D)), np.float32)
-    pts = np.repeat(theta0[None], S, 0)
-    pts[:, wrt] += sigma * scale[wrt] * eta
+    centre = sigma > 0                                             # else every point is theta0
+    K = 2 if centre else 1                                         # antithetic pair per seed
+    S_run = S if centre else 1                                     # sigma = 0: one exact Jacobian
+    pts = np.repeat(theta0[None], S_run * K, 0).reshape(S_run, K, -1)
+    if centre:
+        pts[:, 0, wrt] += sigma * scale[wrt] * eta
+        pts[:, 1, wrt] -= sigma * scale[wrt] * eta
     basis = np.eye(n, dtype=np.float32)[wrt]                       # unit tangent per parameter
-    centre = sigma > 0                                             # else seed points are theta0
-    P = np.concatenate([np.repeat(theta0[None], D if centre else 0, 0), np.repeat(pts, D, 0), E])
-    V = np.concatenate([basis[:D if centre else 0], np.tile(basis, (S, 1)),
-                        np.zeros((len(E), n), np.float32)])
-    val, tan = map_batched(jvp_program(f), P, min(int(batch), len(P)), V)   # (R, M) each
     c = D if centre else 0
-    per_seed = tan[c:c + S * D].reshape(S, D, -1)
+    R = S_run * K * D
+    P = np.concatenate([np.repeat(theta0[None], c, 0), np.repeat(pts.reshape(S_run * K, -1), D, 0), E])
+    V = np.concatenate([basis[:c], np.tile(basis, (S_run * K, 1)), np.zeros((len(E), n), np.float32)])
+    val, tan = map_batched(jvp_program(f), P, min(int(batch), len(P)), V)   # (rows, M) each
+    per_seed = tan[c:c + R].reshape(S_run, K, D, -1).mean(1)
     at_point = tan[:D] if centre else per_seed[0]
-    return _make(per_seed, val[0], at_point, val[c + S * D:], "fwd", sigma, 0, len(P))
+    per_seed = per_seed if centre else np.repeat(per_seed, S, 0)
+    return _make(per_seed, val[0], at_point, val[c + R:], "fwd", sigma, 0, len(P))
 
 
 def es_sensitivity(f: Callable, theta0, scale, wrt, *, sigma: float = DEFAULT_SIGMA["es"],

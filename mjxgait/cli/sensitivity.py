@@ -190,7 +190,7 @@ def _main(argv=None) -> int:
     if est == "es" and not sigma > 0:
         raise ConfigError("--sigma 0 is not possible with the es estimator")
     if est == "fwd":
-        n_jvp = len(wrt) * (S + (sigma > 0)) + n_extra
+        n_jvp = len(wrt) * (2 * S + 1 if sigma > 0 else 1) + n_extra
         with say.step(f"forward mode: {n_jvp} jvps of the {cfg['duration_s']:g}-s rollout (compiling first)"):
             res = sens.fwd_sensitivity(pb.evaluate, theta, scale, wrt, sigma=sigma, seeds=S, key=key,
                                        batch=args.batch, extra_points=fd_pts)

@@ -28,8 +28,7 @@ def heatmap(names, measures, units, values, se, path, *, title: str = "", cpg_na
     Z = V / np.where(scale > 0, scale, 1.0)
     fig_h = 2.6 + 0.2 * D
     fig, ax = plt.subplots(figsize=(4.2 + 0.55 * M, fig_h))
-    cmap = plt.get_cmap("RdBu_r").copy()
-    cmap.set_bad("0.8")
+    cmap = plt.get_cmap("RdBu_r").with_extremes(bad="0.8")
     im = ax.imshow(np.ma.masked_invalid(Z), cmap=cmap, vmin=-1, vmax=1, aspect="auto",
                    interpolation="nearest")
     weak = np.isfinite(V) & ~(np.abs(V) >= 2 * np.nan_to_num(E, nan=np.inf))
