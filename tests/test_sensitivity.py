@@ -42,7 +42,7 @@ def test_fwd_smoothed_seeds_scatter_around_the_derivative():
     err = np.abs(r.mean - quad_jac(THETA))
     assert np.all(err <= 4 * r.se + 1e-6), (err, r.se)
     np.testing.assert_allclose(r.at_point, quad_jac(THETA), rtol=1e-5, atol=1e-6)
-    assert r.evaluations == 3 * 16 + 3
+    assert r.evaluations == 2 * 3 * 16 + 3
 
 
 def test_es_linear_is_unbiased_with_honest_error_bars():
