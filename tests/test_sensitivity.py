@@ -96,11 +96,12 @@ def test_bad_arguments_raise():
 
 
 def test_choose_estimator_rule():
-    assert S.choose_estimator(ground_contact=True, peak_load_bw=4.2)[0] == "es"
-    est, why = S.choose_estimator(ground_contact=False, peak_load_bw=0.0)
-    assert est == "fwd" and "no ground contact" in why
-    assert S.ground_contact(np.array([[0.0, 0.04], [0.2, 0.0]]), np.array([True, False])) == (False, 0.04)
-    assert S.ground_contact(np.array([[0.0, 0.04], [0.2, 0.0]]), np.array([True, True]))[0]
+    est, why = S.choose_estimator(ground_contact=True, peak_load_bw=4.2)
+    assert est == "es" and "4.2 BW" in why
+    est, why = S.choose_estimator(ground_contact=False, limit_contact=True, limit_fraction=0.3)
+    assert est == "es" and "30 %" in why
+    assert S.choose_estimator(ground_contact=False, limit_contact=False)[0] == "fwd"
+    assert S.choose_estimator(body_measures=False, ground_contact=True, limit_contact=True)[0] == "fwd"
 
 
 def test_normalisation_ranking_and_groups():

@@ -85,8 +85,12 @@ def test_contact_is_detected_and_auto_would_pick_es(run):
     body measures go through contact (overflowing tangents); auto picks ES there."""
     _, _, doc = run
     assert doc["ground_contact"] is True and doc["peak_foot_load_bw"] > 0.5
+    assert 0 < doc["joint_limit_fraction"] <= 1
     assert choose_estimator(ground_contact=True)[0] == "es"
-    assert any("contact" in n for n in doc["notes"])
+    assert any("ground contact" in n for n in doc["notes"])
+    # the overflowing tangents are not reported (null), the rhythm's is
+    s = doc["sensitivity"]
+    assert s["mean"][0][s["cols"].index("rms_hip_r_deg")] is None
 
 
 @pytest.mark.parametrize("args, msg", [

@@ -212,36 +212,45 @@ def fd_derivative(values, scale, idx, step: float) -> np.ndarray:
     return (v[:P] - v[P:]) / (2.0 * h[:, None])
 
 
-def choose_estimator(*, ground_contact: bool, peak_load_bw: float | None = None) -> tuple[str, str]:
-    """The estimator ``--estimator auto`` uses for a problem, and why (one rule, to be
-    refined by the gradient study, ``docs/gradients.md``).
+def choose_estimator(*, body_measures: bool = True, ground_contact: bool, limit_contact: bool = False,
+                     peak_load_bw: float | None = None, limit_fraction: float | None = None) -> tuple[str, str]:
+    """The estimator ``--estimator auto`` uses for a problem, and why. The one place of the
+    rule; the gradient study (``docs/gradients.md``) is to refine it.
 
-    * No ground contact in the nominal rollout (peak foot vGRF after ``skip_s`` at most
-      :data:`CONTACT_THRESHOLD_BW`, e.g. a body held clear of the floor by the harness):
-      ``fwd``. The rollout is smooth and the jvp is the exact derivative; measured on
-      ``single_joint`` with the feet lifted (``harness.rest_length = 0.45``) the joint-angle
-      tangent stays below 14 rad per unit of ``hip.mn.theta`` over 4 s.
-    * Ground contact: ``es``. The forward tangent through MJX contact grows about 10^3-fold
-      per 0.5 s: measured on ``single_joint`` as configured (feet touching, peaks 4-8 BW),
-      max |d joint angle / d hip.mn.theta| was 0.56, 1.2e3, 4.9e12, 3.3e18, 5.3e24 in
-      successive 0.5-s blocks and overflowed to NaN at 2.4 s. First-order derivatives are
-      then useless at any horizon worth a gait measure; ES needs no derivative.
+    * No body measure asked for (only ``rhythm_hz``): ``fwd``. The rhythm generators of
+      every mjxgait network take no sensory input (``SpinalController.step``: the RG
+      integrates its own state, the MLR and the contralateral RG only), so the jvp of the
+      rhythm never passes through the body and is exact at any horizon (measured on
+      single_joint: 0.2 % from Eq. 5.1's derivative, equal to central differences).
+    * Ground contact or a joint on its limit in the nominal rollout: ``es``. MJX treats both
+      as constraints, and forward tangents through them are useless for gait measures.
+      Ground contact (single_joint as configured, feet touching, peaks 4-13 BW): max
+      |d joint angle / d hip.mn.theta| grew 0.56, 1.2e3, 4.9e12, 3.3e18, 5.3e24 rad per
+      unit in successive 0.5-s blocks and overflowed to NaN at 2.4 s. Joint limits only
+      (feet lifted, ``harness.rest_length = 0.45``; the hanging knees rest on their -5 deg
+      extension limit 24-37 % of the time): the 10-s tangents stay finite but describe
+      roughness, not trend. d RMS(hip_r) / d(hip.mn.theta / range) was 2530 +- 562 deg by
+      forward mode (sigma 0.5 % of range, 2 seeds) and 102 +- 28 by ES (sigma 2 %); a scan
+      of the measure showed a 16-deg drop within 1 % of the range and 1-deg wiggles every
+      0.03 %. Only half of the derivatives significant under both estimators had the same
+      sign.
+    * Neither: ``fwd`` (a smooth rollout; the jvp is the exact derivative).
 
+    ``limit_contact``: some alive sample after skip_s has a joint within 1 deg of its range.
     Returns (estimator, reason)."""
-    peak = "" if peak_load_bw is None else f" (peak foot load {peak_load_bw:.3g} BW)"
-    if ground_contact:
-        return "es", (f"ground contact in the nominal rollout{peak}: forward tangents through "
-                      "contact explode, so the zeroth-order antithetic ES estimate is used")
-    return "fwd", (f"no ground contact in the nominal rollout{peak}: smooth rollout, "
-                   "forward-mode jvp is exact")
-
-
-def ground_contact(grf_total, mask, threshold: float = CONTACT_THRESHOLD_BW) -> tuple[bool, float]:
-    """(in contact, peak load [BW]) from the per-foot vGRF ``grf_total`` (T, 2) [BW] over the
-    samples of ``mask`` (T,) (alive, after skip_s)."""
-    g = np.asarray(grf_total, np.float64)[np.asarray(mask, bool)]
-    peak = float(np.max(g)) if g.size else 0.0
-    return peak > threshold, peak
+    if not body_measures:
+        return "fwd", ("only the rhythm generator's frequency is asked for: it takes no sensory "
+                       "input, so forward mode is exact")
+    what = [w for w, on in ((f"ground contact (peak foot load {peak_load_bw:.3g} BW)"
+                             if peak_load_bw is not None else "ground contact", ground_contact),
+                            (f"joints on their limits ({100 * limit_fraction:.0f} % of samples)"
+                             if limit_fraction is not None else "joints on their limits", limit_contact))
+            if on]
+    if what:
+        return "es", (f"{' and '.join(what)} in the nominal rollout: forward tangents through MJX "
+                      "constraints are useless for gait measures, so the zeroth-order antithetic "
+                      "ES estimate is used")
+    return "fwd", "no ground contact and no joint on its limit in the nominal rollout: forward mode is exact"
 
 
 def normalized(deriv: np.ndarray, ranges: np.ndarray) -> np.ndarray:

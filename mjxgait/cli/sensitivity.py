@@ -37,7 +37,8 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--strict", action="store_true", help="a parameter file lacking a free parameter is an error")
     ap.add_argument("--estimator", choices=("auto", "fwd", "es"), default="auto",
                     help="fwd: forward mode (jvp) with Gaussian smoothing; es: antithetic ES "
-                         "(zeroth order); auto: fwd without ground contact, es with it")
+                         "(zeroth order); auto: es when the nominal rollout touches the ground or a "
+                         "joint limit, else fwd (fwd too when only rhythm_hz is asked for)")
     ap.add_argument("--seeds", type=int, default=4, help="independent estimates per derivative (>= 2; error bar)")
     ap.add_argument("--sigma", type=float, default=None,
                     help="smoothing width, fraction of each parameter's range (default fwd 0.005, es 0.02)")
@@ -86,6 +87,12 @@ def _check_numbers(args) -> None:
         raise ConfigError("--sigma 0 is not possible with --estimator es (it needs a smoothing width)")
     if not (math.isfinite(args.fd_step) and 0.0 < args.fd_step <= 0.25):
         raise ConfigError(f"--fd-step must be in (0, 0.25], got {args.fd_step}")
+
+
+def _check_point(value, M: int) -> None:
+    from mjxgait.core.errors import ConfigError
+    if value[M + 2] > 0:
+        raise ConfigError("the rollout at this parameter set fails (non-finite state): no sensitivity there")
 
 
 def _device() -> str:
@@ -178,13 +185,17 @@ def _main(argv=None) -> int:
     t0 = time.perf_counter()
     est, reason, value = args.estimator, "requested", None
     es_batch = min(args.batch, 2 * S * N + n_extra)
-    if est == "auto":
-        with say.step("nominal rollout (ground contact decides the estimator; compiling first)"):
+    body = any(m != "rhythm_hz" for m in pb.measures)
+    if est == "auto" and not body:
+        est, reason = sens.choose_estimator(body_measures=False, ground_contact=False)
+        say(f"auto -> {est}: {reason}")
+    elif est == "auto":
+        with say.step("nominal rollout (contacts decide the estimator; compiling first)"):
             value = sens.map_batched(pb.evaluate_jit, theta[None], es_batch)[0]
-        if value[M + 1] > 0:
-            raise ConfigError("the rollout at this parameter set fails (non-finite state): no sensitivity there")
-        est, reason = sens.choose_estimator(ground_contact=bool(value[M] > sens.CONTACT_THRESHOLD_BW),
-                                            peak_load_bw=float(value[M]))
+        _check_point(value, M)
+        est, reason = sens.choose_estimator(
+            ground_contact=bool(value[M] > sens.CONTACT_THRESHOLD_BW), peak_load_bw=float(value[M]),
+            limit_contact=bool(value[M + 1] > 0), limit_fraction=float(value[M + 1]))
         say(f"auto -> {est}: {reason}")
     sigma = sens.DEFAULT_SIGMA[est] if args.sigma is None else args.sigma
     if est == "es" and not sigma > 0:
@@ -200,9 +211,9 @@ def _main(argv=None) -> int:
                                       key=key, batch=es_batch, extra_points=fd_pts, value=value)
     wall = time.perf_counter() - t0
     value = res.value
-    if value[M + 1] > 0:
-        raise ConfigError("the rollout at this parameter set fails (non-finite state): no sensitivity there")
+    _check_point(value, M)
     contact = bool(value[M] > sens.CONTACT_THRESHOLD_BW)
+    limits = float(value[M + 1])
 
     # -- assemble (measures only; the diagnostic columns stay out of the map) ----------------
     rows = [names[i] for i in wrt]
@@ -226,9 +237,12 @@ def _main(argv=None) -> int:
                if est == "fwd" else "rollouts failed or the measure was undefined")
         notes.append(f"fewer than 2 seeds gave a finite derivative for some parameters of "
                      f"{', '.join(nonfinite)}: not reported (null); {why}")
-    if contact and est == "fwd":
-        notes.append("the nominal rollout has ground contact: forward-mode derivatives of body measures "
-                     "pass through contact and are unreliable")
+    if (contact or limits > 0) and est == "fwd" and body:
+        notes.append("the nominal rollout has " + " and ".join(
+            w for w, on in (("ground contact", contact), (f"joints on their limits ({100 * limits:.0f} % of "
+                                                           "samples)", limits > 0)) if on)
+            + ": forward-mode derivatives of body measures pass through MJX constraints and describe "
+              "roughness, not trend (see choose_estimator); --estimator es smooths over it")
     fd = None
     if fd_idx:
         fdv = sens.fd_derivative(res.extra[:, :M], scale, fd_idx, args.fd_step)
@@ -251,7 +265,7 @@ def _main(argv=None) -> int:
                      for j, m in enumerate(pb.measures)],
         "estimator": dict(name=est, requested=args.estimator, reason=reason, sigma=sigma,
                           pairs=res.pairs, seeds=S, evaluations=res.evaluations),
-        "ground_contact": contact, "peak_foot_load_bw": _f(value[M]),
+        "ground_contact": contact, "peak_foot_load_bw": _f(value[M]), "joint_limit_fraction": limits,
         "horizon_s": cfg["duration_s"], "skip_s": cfg["objective"]["skip_s"],
         "device": _device(), "wall_s": wall,
         "sensitivity": dict(rows=rows, cols=list(pb.measures), mean=_grid(mean), std=_grid(std), se=_grid(se),

@@ -29,7 +29,8 @@ from mjxgait.scenario.experiment import Experiment, build_experiment
 
 SIGMA_PARAM = "rg.sigma_s"
 #: diagnostic columns appended to every measure vector (not differentiated in reports)
-DIAGNOSTICS = ("peak_foot_load_bw", "failed")
+DIAGNOSTICS = ("peak_foot_load_bw", "limit_fraction", "failed")
+LIMIT_MARGIN_RAD = float(np.deg2rad(1.0))   # a joint this close to its range is on its limit
 RG_ARCHS = ("single_joint", "joint6", "muscle8", "phase4", "muscle8_reflex")
 
 
@@ -76,9 +77,11 @@ class Problem:
         return theta
 
     def evaluate(self, theta):
-        """theta (B, n_free) -> (B, M + 2): the smooth measures, then the peak per-foot
-        vGRF [BW] over the alive samples after skip_s and 1.0 for a failed (non-finite)
-        rollout. Measures of a failed rollout are NaN. Pure, traceable (jvp, vmap)."""
+        """theta (B, n_free) -> (B, M + 3): the smooth measures, then (:data:`DIAGNOSTICS`)
+        the peak per-foot vGRF [BW] and the fraction of samples with a joint within 1 deg
+        of its range (MJX's joint-limit constraint), both over the alive samples after
+        skip_s, and 1.0 for a failed (non-finite) rollout. Measures of a failed rollout are
+        NaN. Pure, traceable (jvp, vmap)."""
         ex, o = self.ex, self.ex.cfg["objective"]
         dt = ex.sim_cfg.record_dt
         res = ex.rollout(theta)
@@ -91,7 +94,12 @@ class Problem:
         F = (res.traj.grf_heel + res.traj.grf_toe)[:, k0:]             # (B, W, 2)
         alive = res.traj.alive[:, k0:, None]
         peak = jnp.max(jnp.where(alive, F, 0.0), axis=(1, 2))
-        return jnp.concatenate([m, peak[:, None], failed[:, None].astype(m.dtype)], -1)
+        q = res.traj.joint_angle[:, k0:]                                 # (B, W, 6)
+        lo, hi = (jnp.asarray(ex.gm.joint_range[:, c], jnp.float32) for c in (0, 1))
+        on = jnp.any((q <= lo + LIMIT_MARGIN_RAD) | (q >= hi - LIMIT_MARGIN_RAD), -1)
+        lim = jnp.sum(on & alive[..., 0], -1) / jnp.maximum(jnp.sum(alive[..., 0], -1), 1)
+        return jnp.concatenate([m, peak[:, None], lim[:, None].astype(m.dtype),
+                                failed[:, None].astype(m.dtype)], -1)
 
     @functools.cached_property
     def evaluate_jit(self):
