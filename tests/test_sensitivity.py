@@ -55,7 +55,9 @@ def test_es_linear_is_unbiased_with_honest_error_bars():
     # predicted spread of one seed's estimate in normalised units: sqrt((|g_u|^2 + g_i^2) / N)
     g_u = A.T * SCALE[:, None]
     pred = np.sqrt((np.sum(g_u ** 2, 0)[None] + g_u ** 2) / 400) / SCALE[:, None]
-    np.testing.assert_allclose(r.std, pred, rtol=0.8)
+    np.testing.assert_allclose(r.std, pred, rtol=0.8)                      # 6 seeds: a rough spread
+    np.testing.assert_allclose(r.se, pred / np.sqrt(6), rtol=0.15)        # 2400 pair terms: steady
+    assert np.all(r.dof == 6 * 400 - 1)
     assert r.evaluations == 2 * 400 * 6 + 1 and r.pairs == 400
 
 
@@ -102,6 +104,12 @@ def test_choose_estimator_rule():
     assert est == "es" and "30 %" in why
     assert S.choose_estimator(ground_contact=False, limit_contact=False)[0] == "fwd"
     assert S.choose_estimator(body_measures=False, ground_contact=True, limit_contact=True)[0] == "fwd"
+
+
+def test_significance_is_a_student_t_test():
+    mean, se = np.array([[3.0, 3.0, 1.0, np.nan]]), np.array([[1.0, 1.0, 1.0, 1.0]])
+    sig = S.significant(mean, se, np.array([[63, 3, 63, 63]]))
+    assert sig.tolist() == [[True, False, False, False]]                 # t(3) = 3.18 > 3
 
 
 def test_normalisation_ranking_and_groups():

@@ -51,7 +51,10 @@ class Sensitivity(NamedTuple):
     """S seed estimates of d measure / d parameter and their statistics.
 
     per_seed (S, D, M) [measure unit / parameter unit], NaN where a seed gave none;
-    mean, std (ddof 1), se = std / sqrt(n_ok): (D, M); n_ok (D, M) int;
+    mean, std (ddof 1 over the seeds): (D, M); se: standard error of the mean (D, M), for
+    ``fwd`` std / sqrt(n_ok), for ``es`` from the spread of all S N pair terms (a
+    steadier estimate than S seeds give); dof (D, M): its degrees of freedom (n_ok - 1,
+    resp. valid pairs - 1) for a Student-t test (:func:`significant`); n_ok (D, M) int;
     value (M,): the measures at theta0; at_point (D, M): the unsmoothed forward-mode
     derivative at theta0 (``fwd``; NaN for ``es``); extra (E, M): the measures at the
     caller's ``extra_points`` (e.g. finite-difference points; (0, M) without);
@@ -62,6 +65,7 @@ class Sensitivity(NamedTuple):
     mean: np.ndarray
     std: np.ndarray
     se: np.ndarray
+    dof: np.ndarray
     n_ok: np.ndarray
     value: np.ndarray
     at_point: np.ndarray
@@ -113,11 +117,24 @@ def _check(theta0, scale, wrt, sigma, seeds, extra_points):
     return theta0, scale, wrt, E
 
 
-def _make(per_seed, value, at_point, extra, estimator, sigma, pairs, evaluations) -> Sensitivity:
-    mean, std, se, n = seed_statistics(per_seed)
+def _make(per_seed, value, at_point, extra, estimator, sigma, pairs, evaluations,
+          se=None, dof=None) -> Sensitivity:
+    mean, std, se_seeds, n = seed_statistics(per_seed)
     f64 = lambda a: np.asarray(a, np.float64)  # noqa: E731
-    return Sensitivity(f64(per_seed), mean, std, se, n, f64(value), f64(at_point), f64(extra),
+    se = se_seeds if se is None else f64(se)
+    dof = np.maximum(n - 1, 0) if dof is None else np.asarray(dof, np.int64)
+    return Sensitivity(f64(per_seed), mean, std, se, dof, n, f64(value), f64(at_point), f64(extra),
                        estimator, float(sigma), int(pairs), int(evaluations))
+
+
+def significant(mean, se, dof, level: float = 0.95) -> np.ndarray:
+    """(D, M) bool: |mean| >= t_{(1 + level) / 2, dof} se (two-sided Student-t test of
+    "the derivative is 0" at ``level``); False where anything is NaN or dof < 1."""
+    from scipy.stats import t as student_t
+    mean, se, dof = np.asarray(mean, np.float64), np.asarray(se, np.float64), np.asarray(dof)
+    q = student_t.ppf(0.5 + level / 2, np.maximum(dof, 1))
+    ok = np.isfinite(mean) & np.isfinite(se) & (dof >= 1)
+    return ok & (np.abs(np.where(ok, mean, 0.0)) >= q * np.where(ok, se, np.inf))
 
 
 def jvp_program(f: Callable):
@@ -187,10 +204,17 @@ def es_sensitivity(f: Callable, theta0, scale, wrt, *, sigma: float = DEFAULT_SI
     d = (Y[:S * N] - Y[S * N:]).reshape(S, N, -1)                  # f(+) - f(-)
     ok = np.isfinite(d)
     n_ok = ok.sum(1)                                               # (S, M)
-    g_u = np.einsum("snm,snd->sdm", np.where(ok, d, 0.0), eps) / (2 * sigma * np.maximum(n_ok, 1))[:, None, :]
+    terms = np.where(ok, d, 0.0)[:, :, None, :] * eps[..., None] / (2 * sigma)   # (S, N, D, M)
+    g_u = terms.sum(1) / np.maximum(n_ok, 1)[:, None, :]
     g_u = np.where((n_ok > 0)[:, None, :], g_u, np.nan)
+    # standard error from every valid pair term (S N of them), not only from S seed means
+    n_all = ok.sum((0, 1))                                         # (M,)
+    mu = terms.sum((0, 1)) / np.maximum(n_all, 1)
+    var = (np.where(ok[:, :, None, :], (terms - mu) ** 2, 0.0)).sum((0, 1)) / np.maximum(n_all - 1, 1)
+    se = np.where(n_all > 1, np.sqrt(var / np.maximum(n_all, 1)), np.nan) / scale[wrt][:, None]
+    dof = np.broadcast_to(np.maximum(n_all - 1, 0), se.shape)
     nan = np.full((D, Y.shape[-1]), np.nan)
-    return _make(g_u / scale[wrt][None, :, None], value, nan, extra, "es", sigma, N, len(X))
+    return _make(g_u / scale[wrt][None, :, None], value, nan, extra, "es", sigma, N, len(X), se=se, dof=dof)
 
 
 def fd_points(theta0, scale, idx, step: float) -> np.ndarray:

@@ -27,6 +27,8 @@ UNITS = {
     "sigma": "fraction of each parameter's range (upper - lower)",
     "horizon_s": "s (simulated)", "skip_s": "s", "wall_s": "s (wall clock)",
     "value": "the measure's unit (see measures)",
+    "se": "standard error of the mean derivative (fwd: over seeds; es: over all pair terms)",
+    "std": "standard deviation of the seed estimates",
 }
 
 
@@ -116,8 +118,8 @@ def _grid(a):
 def _top_markdown(cfg_name, est, measures, units, top) -> str:
     lines = [f"# Most influential parameters per measure: {cfg_name}", "",
              f"Estimator {est}. normalized = d measure / d(param / range) (the measure's change "
-             "across the parameter's whole range, linearised), +- standard error over seeds; "
-             "'~0' marks |value| < 2 SE.", ""]
+             "across the parameter's whole range, linearised), +- standard error; '~0' marks a "
+             "value not different from 0 (two-sided Student t, 95 %).", ""]
     for m, u in zip(measures, units):
         lines += [f"## {m} [{u}]", "", "| rank | parameter | normalized | derivative [unit / param unit] |",
                   "|---:|---|---:|---:|"]
@@ -220,6 +222,7 @@ def _main(argv=None) -> int:
     # a derivative is reported only with an error bar: at least two seeds with a finite estimate
     two = res.n_ok[:, :M] >= 2
     mean, se, std = (np.where(two, a[:, :M], np.nan) for a in (res.mean, res.se, res.std))
+    sig = sens.significant(mean, se, res.dof[:, :M])
     rng = scale[wrt].astype(np.float64)
     nmean, nse = sens.normalized(mean, rng), sens.normalized(se, rng)
     units = [MEASURES[m][0] for m in pb.measures]
@@ -228,7 +231,7 @@ def _main(argv=None) -> int:
         j = pb.measures.index(m)
         top[m] = [dict(param=p, normalized=_f(v), normalized_se=_f(e),
                        derivative=_f(mean[rows.index(p), j]), derivative_se=_f(se[rows.index(p), j]),
-                       significant=bool(math.isfinite(v) and math.isfinite(e) and abs(v) >= 2 * e))
+                       significant=bool(sig[rows.index(p), j]))
                   for p, v, e in lst]
     nonfinite = [m for j, m in enumerate(pb.measures) if not np.all(two[:, j])]
     notes = []
@@ -269,7 +272,8 @@ def _main(argv=None) -> int:
         "horizon_s": cfg["duration_s"], "skip_s": cfg["objective"]["skip_s"],
         "device": _device(), "wall_s": wall,
         "sensitivity": dict(rows=rows, cols=list(pb.measures), mean=_grid(mean), std=_grid(std), se=_grid(se),
-                            n_ok=np.asarray(res.n_ok[:, :M]).tolist(),
+                            n_ok=np.asarray(res.n_ok[:, :M]).tolist(), dof=np.asarray(res.dof[:, :M]).tolist(),
+                            significant=sig.tolist(),
                             normalized_mean=_grid(nmean), normalized_se=_grid(nse),
                             at_point=_grid(res.at_point[:, :M]),
                             per_seed=[_grid(x) for x in res.per_seed[:, :, :M]]),
@@ -282,9 +286,9 @@ def _main(argv=None) -> int:
                                                          pb.measures, units, top))
     if not args.no_figures:
         from mjxgait.output.plots_sensitivity import heatmap
-        heatmap(rows, pb.measures, units, nmean, nse, out / "sensitivity.png",
+        heatmap(rows, pb.measures, units, nmean, sig, out / "sensitivity.png",
                 title=f"{cfg['name']}: {est}, sigma {sigma:g} of range, {S} seeds, "
-                      f"{cfg['duration_s']:g}-s horizon; dot: |value| < 2 SE",
+                      f"{cfg['duration_s']:g}-s horizon; dot: not different from 0 (t test, 95 %)",
                 cpg_names=getattr(pb.ex.ctrl, "cpg_names", ()))
     for n in notes:
         print(f"warning: {n}", file=sys.stderr)

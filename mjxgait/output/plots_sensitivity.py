@@ -11,17 +11,17 @@ import numpy as np
 from mjxgait.analysis.sensitivity import group_kind, param_groups
 
 
-def heatmap(names, measures, units, values, se, path, *, title: str = "", cpg_names=()) -> Path:
+def heatmap(names, measures, units, values, significant, path, *, title: str = "", cpg_names=()) -> Path:
     """Write the heat map of ``values`` (D, M) (normalised sensitivities, d measure /
-    d(param / range)) with standard errors ``se`` (D, M) to ``path``.
+    d(param / range)) to ``path``; ``significant`` (D, M) bool marks the cells whose value
+    differs from 0 (:func:`mjxgait.analysis.sensitivity.significant`).
 
     Each column is divided by its largest |value| (the colour compares parameters within a
-    measure; the scale is in the column label), NaN cells are grey, and a dot marks a cell
-    whose |value| < 2 se (not distinguishable from 0 with these seeds). Rows keep the
-    order of ``names``; a line and a label (group name and kind: CPG, network, reflex)
-    separate the groups of :func:`param_groups`."""
+    measure; the scale is in the column label), NaN cells are grey, and a dot marks a
+    finite cell that is not significant. Rows keep the order of ``names``; a line and a
+    label (group name and kind: CPG, network, reflex) separate the groups of
+    :func:`param_groups`."""
     V = np.asarray(values, np.float64)
-    E = np.asarray(se, np.float64)
     D, M = V.shape
     scale = np.array([np.nanmax(np.abs(V[:, m])) if np.any(np.isfinite(V[:, m])) else np.nan
                       for m in range(M)])
@@ -31,7 +31,7 @@ def heatmap(names, measures, units, values, se, path, *, title: str = "", cpg_na
     cmap = plt.get_cmap("RdBu_r").with_extremes(bad="0.8")
     im = ax.imshow(np.ma.masked_invalid(Z), cmap=cmap, vmin=-1, vmax=1, aspect="auto",
                    interpolation="nearest")
-    weak = np.isfinite(V) & ~(np.abs(V) >= 2 * np.nan_to_num(E, nan=np.inf))
+    weak = np.isfinite(V) & ~np.asarray(significant, bool)
     yy, xx = np.nonzero(weak)
     ax.plot(xx, yy, ".", color="0.25", ms=3)
     groups = param_groups(names)
