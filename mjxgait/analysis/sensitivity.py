@@ -251,13 +251,14 @@ def choose_estimator(*, body_measures: bool = True, ground_contact: bool, limit_
       Ground contact (single_joint as configured, feet touching, peaks 4-13 BW): max
       |d joint angle / d hip.mn.theta| grew 0.56, 1.2e3, 4.9e12, 3.3e18, 5.3e24 rad per
       unit in successive 0.5-s blocks and overflowed to NaN at 2.4 s. Joint limits only
-      (feet lifted, ``harness.rest_length = 0.45``; the hanging knees rest on their -5 deg
-      extension limit 24-37 % of the time): the 10-s tangents stay finite but describe
-      roughness, not trend. d RMS(hip_r) / d(hip.mn.theta / range) was 2530 +- 562 deg by
-      forward mode (sigma 0.5 % of range, 2 seeds) and 102 +- 28 by ES (sigma 2 %); a scan
-      of the measure showed a 16-deg drop within 1 % of the range and 1-deg wiggles every
-      0.03 %. Only half of the derivatives significant under both estimators had the same
-      sign.
+      (feet lifted, ``harness.rest_length = 0.45``; a joint within 1 deg of its range in
+      48 % of the samples, mostly the hanging knees on their -5 deg extension limit): the
+      10-s tangents stay finite but describe roughness, not trend. d RMS(hip_r) /
+      d(hip.mn.theta / range) was 2531 +- 562 deg by
+      forward mode (sigma 0.5 % of range, 2 seeds) and 102 +- 17 by ES (sigma 2 %); a scan
+      of the measure showed a 16-deg drop within 1 % of the range and wiggles of up to
+      0.8 deg between points 0.03 % apart. Of 9 body-measure derivatives more than 2 SE
+      from 0 under both estimators, 4 had the same sign (``docs/sensitivity.md``).
     * Neither: ``fwd`` (a smooth rollout; the jvp is the exact derivative).
 
     ``limit_contact``: some alive sample after skip_s has a joint within 1 deg of its range.
