@@ -107,9 +107,9 @@ def test_choose_estimator_rule():
 
 
 def test_significance_is_a_student_t_test():
-    mean, se = np.array([[3.0, 3.0, 1.0, np.nan]]), np.array([[1.0, 1.0, 1.0, 1.0]])
-    sig = S.significant(mean, se, np.array([[63, 3, 63, 63]]))
-    assert sig.tolist() == [[True, False, False, False]]                 # t(3) = 3.18 > 3
+    mean, se = np.array([[3.0, 3.0, 1.0, np.nan, 0.0, 0.2]]), np.array([[1.0, 1.0, 1.0, 1.0, 0.0, 0.0]])
+    sig = S.significant(mean, se, np.array([[63, 3, 63, 63, 63, 3]]))
+    assert sig.tolist() == [[True, False, False, False, False, True]]    # t(3) = 3.18 > 3; 0 +- 0 is not
 
 
 def test_normalisation_ranking_and_groups():

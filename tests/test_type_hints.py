@@ -9,7 +9,7 @@ import pytest
 
 CORES = ("mjxgait.analysis.score", "mjxgait.spinal.neurons", "mjxgait.analysis.gait",
          "mjxgait.analysis.gait_costs", "mjxgait.analysis.gait_events", "mjxgait.analysis.gait_measures",
-         "mjxgait.analysis.gait_summary")
+         "mjxgait.analysis.gait_summary", "mjxgait.analysis.sensitivity", "mjxgait.analysis.smooth_measures")
 
 
 def functions_of(mod):

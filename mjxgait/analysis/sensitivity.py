@@ -36,11 +36,12 @@ is left out of that measure's estimate; ``n_ok`` counts the seeds that gave one.
 """
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 ESTIMATORS = ("fwd", "es")
 DEFAULT_SIGMA = {"fwd": 0.005, "es": 0.02}       # fraction of each parameter's range
@@ -76,7 +77,7 @@ class Sensitivity(NamedTuple):
     evaluations: int
 
 
-def seed_statistics(per_seed: np.ndarray):
+def seed_statistics(per_seed: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(S, D, M) estimates -> mean, std (ddof 1), se, n_ok over the finite seeds (NaN where
     fewer than one / two seeds are finite)."""
     x = np.asarray(per_seed, np.float64)
@@ -89,9 +90,12 @@ def seed_statistics(per_seed: np.ndarray):
     return mean, std, std / np.sqrt(np.maximum(n, 1)), n.astype(np.int64)
 
 
-def map_batched(fn: Callable, X: np.ndarray, batch: int, *rest) -> np.ndarray:
+def map_batched(fn: Callable, X: ArrayLike, batch: int, *rest: ArrayLike) -> Any:
     """``fn`` over the rows of ``X`` (and of each array in ``rest``) ``batch`` at a time, the
-    last chunk padded with copies of the last row (one compiled shape); rows joined."""
+    last chunk padded with copies of the last row; rows joined (numpy). A host loop, unlike
+    :func:`mjxgait.core.batching.map_chunked` (one traced call): every call has the shape
+    (batch, n) whatever the number of rows, so the nominal point, the ES points and the
+    finite-difference points of a run share one compiled program."""
     X = np.asarray(X)
     n = X.shape[0]
     k = -(-n // batch) * batch
@@ -101,7 +105,8 @@ def map_batched(fn: Callable, X: np.ndarray, batch: int, *rest) -> np.ndarray:
     return jax.tree_util.tree_map(lambda *a: np.concatenate([np.asarray(x) for x in a])[:n], *outs)
 
 
-def _check(theta0, scale, wrt, sigma, seeds, extra_points):
+def _check(theta0: ArrayLike, scale: ArrayLike, wrt: ArrayLike, sigma: float, seeds: int,
+           extra_points: ArrayLike | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     theta0, scale = np.asarray(theta0, np.float32), np.asarray(scale, np.float32)
     wrt = np.asarray(wrt, np.int64)
     if theta0.ndim != 1 or scale.shape != theta0.shape:
@@ -117,8 +122,9 @@ def _check(theta0, scale, wrt, sigma, seeds, extra_points):
     return theta0, scale, wrt, E
 
 
-def _make(per_seed, value, at_point, extra, estimator, sigma, pairs, evaluations,
-          se=None, dof=None) -> Sensitivity:
+def _make(per_seed: ArrayLike, value: ArrayLike, at_point: ArrayLike, extra: ArrayLike, estimator: str,
+          sigma: float, pairs: int, evaluations: int, se: ArrayLike | None = None,
+          dof: ArrayLike | None = None) -> Sensitivity:
     mean, std, se_seeds, n = seed_statistics(per_seed)
     f64 = lambda a: np.asarray(a, np.float64)  # noqa: E731
     se = se_seeds if se is None else f64(se)
@@ -127,17 +133,18 @@ def _make(per_seed, value, at_point, extra, estimator, sigma, pairs, evaluations
                        estimator, float(sigma), int(pairs), int(evaluations))
 
 
-def significant(mean, se, dof, level: float = 0.95) -> np.ndarray:
-    """(D, M) bool: |mean| >= t_{(1 + level) / 2, dof} se (two-sided Student-t test of
-    "the derivative is 0" at ``level``); False where anything is NaN or dof < 1."""
+def significant(mean: ArrayLike, se: ArrayLike, dof: ArrayLike, level: float = 0.95) -> np.ndarray:
+    """(D, M) bool: |mean| > t_{(1 + level) / 2, dof} se (two-sided Student-t test of
+    "the derivative is 0" at ``level``); False where anything is NaN or dof < 1, and for an
+    exact 0 (e.g. a measure the parameter cannot reach: 0 +- 0)."""
     from scipy.stats import t as student_t
     mean, se, dof = np.asarray(mean, np.float64), np.asarray(se, np.float64), np.asarray(dof)
     q = student_t.ppf(0.5 + level / 2, np.maximum(dof, 1))
     ok = np.isfinite(mean) & np.isfinite(se) & (dof >= 1)
-    return ok & (np.abs(np.where(ok, mean, 0.0)) >= q * np.where(ok, se, np.inf))
+    return ok & (np.abs(np.where(ok, mean, 0.0)) > q * np.where(ok, se, np.inf))
 
 
-def jvp_program(f: Callable):
+def jvp_program(f: Callable) -> Callable:
     """Jitted ``(P (R, n), V (R, n)) -> (f values (R, M), tangents (R, M))``: one
     ``jax.jvp`` of ``f`` per row (point P_r, tangent V_r), vmapped."""
     def one(th, v):
@@ -145,8 +152,9 @@ def jvp_program(f: Callable):
     return jax.jit(jax.vmap(one))
 
 
-def fwd_sensitivity(f: Callable, theta0, scale, wrt, *, sigma: float = DEFAULT_SIGMA["fwd"],
-                    seeds: int = 4, key=None, batch: int = 8, extra_points=None) -> Sensitivity:
+def fwd_sensitivity(f: Callable, theta0: ArrayLike, scale: ArrayLike, wrt: ArrayLike, *,
+                    sigma: float = DEFAULT_SIGMA["fwd"], seeds: int = 4, key: jax.Array | None = None,
+                    batch: int = 8, extra_points: ArrayLike | None = None) -> Sensitivity:
     """Forward-mode derivative of the (Gaussian-smoothed) measures, module doc.
 
     f: ``theta (B, n) -> (B, M)``, traceable; theta0 (n,) and scale (n,) [parameter units];
@@ -177,9 +185,10 @@ def fwd_sensitivity(f: Callable, theta0, scale, wrt, *, sigma: float = DEFAULT_S
     return _make(per_seed, val[0], at_point, val[c + R:], "fwd", sigma, 0, len(P))
 
 
-def es_sensitivity(f: Callable, theta0, scale, wrt, *, sigma: float = DEFAULT_SIGMA["es"],
-                   pairs: int = 16, seeds: int = 4, key=None, batch: int = 32,
-                   extra_points=None, value=None) -> Sensitivity:
+def es_sensitivity(f: Callable, theta0: ArrayLike, scale: ArrayLike, wrt: ArrayLike, *,
+                   sigma: float = DEFAULT_SIGMA["es"], pairs: int = 16, seeds: int = 4,
+                   key: jax.Array | None = None, batch: int = 32, extra_points: ArrayLike | None = None,
+                   value: ArrayLike | None = None) -> Sensitivity:
     """Antithetic ES estimate of the smoothed measures' gradient, module doc.
 
     f: ``theta (B, n) -> (B, M)``, called as given (pass it jitted; no derivative needed);
@@ -217,7 +226,7 @@ def es_sensitivity(f: Callable, theta0, scale, wrt, *, sigma: float = DEFAULT_SI
     return _make(g_u / scale[wrt][None, :, None], value, nan, extra, "es", sigma, N, len(X), se=se, dof=dof)
 
 
-def fd_points(theta0, scale, idx, step: float) -> np.ndarray:
+def fd_points(theta0: ArrayLike, scale: ArrayLike, idx: ArrayLike, step: float) -> np.ndarray:
     """(2 P, n) points theta0 +- step * scale_i e_i for the P parameters ``idx`` (the P
     plus points first): central finite differences (:func:`fd_derivative`)."""
     theta0, scale = np.asarray(theta0, np.float32), np.asarray(scale, np.float32)
@@ -227,7 +236,7 @@ def fd_points(theta0, scale, idx, step: float) -> np.ndarray:
     return np.concatenate([theta0 + H, theta0 - H])
 
 
-def fd_derivative(values, scale, idx, step: float) -> np.ndarray:
+def fd_derivative(values: ArrayLike, scale: ArrayLike, idx: ArrayLike, step: float) -> np.ndarray:
     """Central differences (P, M) [measure unit / parameter unit] from the measures
     ``values`` (2 P, M) at :func:`fd_points`."""
     v = np.asarray(values, np.float64)
@@ -278,14 +287,14 @@ def choose_estimator(*, body_measures: bool = True, ground_contact: bool, limit_
     return "fwd", "no ground contact and no joint on its limit in the nominal rollout: forward mode is exact"
 
 
-def normalized(deriv: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+def normalized(deriv: ArrayLike, ranges: ArrayLike) -> np.ndarray:
     """d measure / d(param / range) = deriv (D, M) x range (D,): the change of the measure
     when a parameter moves across its whole range, linearly extrapolated (comparable
     across parameters of any unit)."""
     return np.asarray(deriv) * np.asarray(ranges)[:, None]
 
 
-def top_k(values: np.ndarray, se: np.ndarray, names, k: int = 10) -> list[list[tuple[str, float, float]]]:
+def top_k(values: ArrayLike, se: ArrayLike, names: Sequence[str], k: int = 10) -> list[list[tuple[str, float, float]]]:
     """Per measure (columns of ``values`` (D, M)), the ``k`` parameters of largest |value|
     (NaN last) as (name, value, se)."""
     out = []
@@ -304,7 +313,7 @@ def group_of(name: str) -> str:
     return ".".join(parts[:2]) if parts[0] == "reflex" and len(parts) > 2 else parts[0]
 
 
-def group_kind(group: str, cpg_names=()) -> str:
+def group_kind(group: str, cpg_names: Sequence[str] = ()) -> str:
     """"CPG" (a CPG unit), "network" (shared RG, exteroceptor SNs, muscle weights),
     "reflex", "open loop" or "other"."""
     if group in cpg_names:
@@ -316,7 +325,7 @@ def group_kind(group: str, cpg_names=()) -> str:
     return "open loop" if group == "ol" else "other"
 
 
-def param_groups(names) -> list[tuple[str, int, int]]:
+def param_groups(names: Sequence[str]) -> list[tuple[str, int, int]]:
     """Runs of equal :func:`group_of` in ``names`` order: [(group, start, stop)]."""
     out = []
     for i, n in enumerate(names):

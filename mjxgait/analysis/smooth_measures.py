@@ -47,12 +47,16 @@ On the single-joint CPG (10-s rollout) it reproduces the derivative of Eq. 5.1 t
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
 from mjxgait.analysis import gait_costs, objectives
-from mjxgait.core.types import JOINT_NAMES
+from mjxgait.analysis.reference import Reference
+from mjxgait.core.types import JOINT_NAMES, Trajectory
 
 LOAD_ON_BW = 0.05          # [BW] loaded threshold (the on-threshold of gait_events' hysteresis)
 LOAD_WIDTH_BW = 0.01       # [BW] width of the soft loaded indicator
@@ -77,7 +81,7 @@ def window_start(skip_s: float, dt: float) -> int:
     return max(0, int(np.ceil(skip_s / dt - 1.0 - 1e-6)))
 
 
-def phase_frequency(x, dt: float, skip_s: float = 0.0):
+def phase_frequency(x: ArrayLike, dt: float, skip_s: float = 0.0) -> jax.Array:
     """Mean instantaneous frequency [Hz] of ``x`` (..., T) sampled every ``dt`` s, over the
     samples with t >= ``skip_s`` (module doc). Differentiable; ~0 for a flat signal."""
     x = jnp.asarray(x, jnp.float32)[..., window_start(skip_s, dt):]
@@ -108,8 +112,9 @@ def available_measures(has_rg: bool) -> tuple[str, ...]:
     return tuple(m for m in MEASURES if has_rg or m != "rhythm_hz")
 
 
-def smooth_measures(traj, aux: dict, reference, *, dt: float, skip_s: float, signals,
-                    periods, n_shifts: int, names=None,
+def smooth_measures(traj: Trajectory, aux: Mapping[str, jax.Array], reference: Reference, *, dt: float,
+                    skip_s: float, signals: Sequence[str], periods: ArrayLike, n_shifts: int,
+                    names: Sequence[str] | None = None,
                     temperature: float = XCORR_TEMPERATURE) -> jax.Array:
     """(B, M) smooth measures (module table) of a batched rollout, columns in ``names``
     order (default :data:`MEASURES` order, ``rhythm_hz`` only when ``aux`` has ``"rg"``).

@@ -146,7 +146,7 @@ def _main(argv=None) -> int:
     # every check that can fail comes before the first compile
     _check_numbers(args)
     cfg = load_config(args.config, args.overrides)
-    out = args.out or Path("runs") / f"sensitivity-{cfg['name']}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = args.out or Path("runs") / f"sensitivity-{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     pb = build_problem(cfg, _split([args.measures]) if args.measures is not None else None)
     names = pb.names
     spec = pb.ex.spec
@@ -181,9 +181,9 @@ def _main(argv=None) -> int:
     scale = pb.ranges
     fd_pts = sens.fd_points(theta, scale, fd_idx, args.fd_step) if fd_idx else None
     n_extra = 0 if fd_pts is None else len(fd_pts)
-    key = jax.random.PRNGKey(cfg["seed"])
-    say(f"{cfg['name']}: {cfg['controller']['arch']} controller, point from {source}, "
-        f"{len(wrt)} of {len(names)} free parameters x {M} measures, {cfg['duration_s']:g}-s horizon -> {out}")
+    key = jax.random.PRNGKey(cfg.seed)
+    say(f"{cfg.name}: {cfg.controller.arch} controller, point from {source}, "
+        f"{len(wrt)} of {len(names)} free parameters x {M} measures, {cfg.duration_s:g}-s horizon -> {out}")
     t0 = time.perf_counter()
     est, reason, value = args.estimator, "requested", None
     es_batch = min(args.batch, 2 * S * N + n_extra)
@@ -204,11 +204,11 @@ def _main(argv=None) -> int:
         raise ConfigError("--sigma 0 is not possible with the es estimator")
     if est == "fwd":
         n_jvp = len(wrt) * (2 * S + 1 if sigma > 0 else 1) + n_extra
-        with say.step(f"forward mode: {n_jvp} jvps of the {cfg['duration_s']:g}-s rollout (compiling first)"):
+        with say.step(f"forward mode: {n_jvp} jvps of the {cfg.duration_s:g}-s rollout (compiling first)"):
             res = sens.fwd_sensitivity(pb.evaluate, theta, scale, wrt, sigma=sigma, seeds=S, key=key,
                                        batch=args.batch, extra_points=fd_pts)
     else:
-        with say.step(f"ES: {2 * S * N + n_extra + (value is None)} rollouts of {cfg['duration_s']:g} s"):
+        with say.step(f"ES: {2 * S * N + n_extra + (value is None)} rollouts of {cfg.duration_s:g} s"):
             res = sens.es_sensitivity(pb.evaluate_jit, theta, scale, wrt, sigma=sigma, pairs=N, seeds=S,
                                       key=key, batch=es_batch, extra_points=fd_pts, value=value)
     wall = time.perf_counter() - t0
@@ -256,7 +256,7 @@ def _main(argv=None) -> int:
                          for j, m in enumerate(pb.measures)}
               for k, i in enumerate(fd_idx)}
     doc = {
-        "config": cfg["name"], "params_source": source,
+        "config": cfg.name, "params_source": source,
         "point": {n: float(v) for n, v in zip(names, theta)},
         "lifted": pb.lifted, "inert": list(pb.inert),
         "parameters": [dict(name=names[i], value=float(theta[i]), lower=float(spec.lower()[i]),
@@ -269,7 +269,7 @@ def _main(argv=None) -> int:
         "estimator": dict(name=est, requested=args.estimator, reason=reason, sigma=sigma,
                           pairs=res.pairs, seeds=S, evaluations=res.evaluations),
         "ground_contact": contact, "peak_foot_load_bw": _f(value[M]), "joint_limit_fraction": limits,
-        "horizon_s": cfg["duration_s"], "skip_s": cfg["objective"]["skip_s"],
+        "horizon_s": cfg.duration_s, "skip_s": cfg.objective.skip_s,
         "device": _device(), "wall_s": wall,
         "sensitivity": dict(rows=rows, cols=list(pb.measures), mean=_grid(mean), std=_grid(std), se=_grid(se),
                             n_ok=np.asarray(res.n_ok[:, :M]).tolist(), dof=np.asarray(res.dof[:, :M]).tolist(),
@@ -278,21 +278,21 @@ def _main(argv=None) -> int:
                             at_point=_grid(res.at_point[:, :M]),
                             per_seed=[_grid(x) for x in res.per_seed[:, :, :M]]),
         "top": top, "fd_check": fd, "fd_step": args.fd_step if fd_idx else None, "notes": notes,
-        **provenance(cfg),
+        **provenance(cfg.seed),
     }
     doc["units"] = {**UNITS, **{m: MEASURES[m][0] for m in pb.measures}}
     (out / "sensitivity.json").write_text(json.dumps(doc, indent=1, allow_nan=False))
-    (out / f"top{args.top}.md").write_text(_top_markdown(cfg["name"], f"{est} (sigma {sigma:g}, {S} seeds)",
+    (out / f"top{args.top}.md").write_text(_top_markdown(cfg.name, f"{est} (sigma {sigma:g}, {S} seeds)",
                                                          pb.measures, units, top))
     if not args.no_figures:
         from mjxgait.output.plots_sensitivity import heatmap
         heatmap(rows, pb.measures, units, nmean, sig, out / "sensitivity.png",
-                title=f"{cfg['name']}: {est}, sigma {sigma:g} of range, {S} seeds, "
-                      f"{cfg['duration_s']:g}-s horizon; dot: not different from 0 (t test, 95 %)",
+                title=f"{cfg.name}: {est}, sigma {sigma:g} of range, {S} seeds, "
+                      f"{cfg.duration_s:g}-s horizon; dot: not different from 0 (t test, 95 %)",
                 cpg_names=getattr(pb.ex.ctrl, "cpg_names", ()))
     for n in notes:
         print(f"warning: {n}", file=sys.stderr)
-    print(f"{cfg['name']}: {est} sensitivities of {M} measures to {len(rows)} parameters "
+    print(f"{cfg.name}: {est} sensitivities of {M} measures to {len(rows)} parameters "
           f"({S} seeds, {r4(wall)} s) -> {out}/sensitivity.json")
     for m in pb.measures:
         t = top[m][0]

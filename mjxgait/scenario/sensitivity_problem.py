@@ -16,8 +16,8 @@ fixed it (``controller.fixed``). A sigma_s *schedule* cannot be lifted (it is a 
 """
 from __future__ import annotations
 
-import copy
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import jax.numpy as jnp
@@ -25,6 +25,7 @@ import numpy as np
 
 from mjxgait.analysis.smooth_measures import available_measures, smooth_measures, window_start
 from mjxgait.core.errors import ConfigError
+from mjxgait.scenario.config import Config
 from mjxgait.scenario.experiment import Experiment, build_experiment
 
 SIGMA_PARAM = "rg.sigma_s"
@@ -34,18 +35,15 @@ LIMIT_MARGIN_RAD = float(np.deg2rad(1.0))   # a joint this close to its range is
 RG_ARCHS = ("single_joint", "joint6", "muscle8", "phase4", "muscle8_reflex")
 
 
-def lift_config(cfg: dict) -> tuple[dict, dict]:
+def lift_config(cfg: Config) -> tuple[Config, dict]:
     """(config to build, lifted) where lifted = {"mlr.sigma_s": {"param": "rg.sigma_s",
     "value": v}} when a constant ``mlr.sigma_s`` = v > 0 of a spinal network was turned
-    into the parameter (module doc), else {}. The input config is not changed."""
-    if cfg["controller"]["arch"] not in RG_ARCHS or not cfg["mlr"]["sigma_s"] > 0:
+    into the parameter (module doc), else {}. ``cfg`` itself is immutable."""
+    if cfg.controller.arch not in RG_ARCHS or not cfg.mlr.sigma_s > 0:
         return cfg, {}
-    out = copy.deepcopy(cfg)
-    v = float(out["mlr"]["sigma_s"])
-    out["mlr"]["sigma_s"] = 0.0
-    c = out["controller"]
-    if SIGMA_PARAM in c["fixed"]:
-        c["fixed"] = [n for n in c["fixed"] if n != SIGMA_PARAM]
+    v = float(cfg.mlr.sigma_s)
+    fixed = [n for n in cfg.controller.fixed if n != SIGMA_PARAM]
+    out = cfg.with_({"mlr.sigma_s": 0.0, "controller.fixed": fixed})
     return out, {"mlr.sigma_s": {"param": SIGMA_PARAM, "value": v}}
 
 
@@ -82,15 +80,15 @@ class Problem:
         of its range (MJX's joint-limit constraint), both over the alive samples after
         skip_s, and 1.0 for a failed (non-finite) rollout. Measures of a failed rollout are
         NaN. Pure, traceable (jvp, vmap)."""
-        ex, o = self.ex, self.ex.cfg["objective"]
+        ex, o = self.ex, self.ex.cfg.objective
         dt = ex.sim_cfg.record_dt
         res = ex.rollout(theta)
-        m = smooth_measures(res.traj, res.aux, ex.reference, dt=dt, skip_s=o["skip_s"],
-                            signals=ex.signals, periods=ex.periods, n_shifts=o["n_shifts"],
+        m = smooth_measures(res.traj, res.aux, ex.reference, dt=dt, skip_s=o.skip_s,
+                            signals=ex.signals, periods=ex.periods, n_shifts=o.n_shifts,
                             names=self.measures)
         failed = res.metrics.failed
         m = jnp.where(failed[:, None], jnp.nan, m)
-        k0 = window_start(o["skip_s"], dt)
+        k0 = window_start(o.skip_s, dt)
         F = (res.traj.grf_heel + res.traj.grf_toe)[:, k0:]             # (B, W, 2)
         alive = res.traj.alive[:, k0:, None]
         peak = jnp.max(jnp.where(alive, F, 0.0), axis=(1, 2))
@@ -107,7 +105,7 @@ class Problem:
         return jax.jit(self.evaluate)
 
 
-def build_problem(cfg: dict, measures=None) -> Problem:
+def build_problem(cfg: Config, measures: Sequence[str] | None = None) -> Problem:
     """Problem of a validated config (:func:`mjxgait.scenario.config.load_config`);
     ``measures``: names (default every measure the controller has). Raises ConfigError
     for unknown measure names."""
@@ -121,10 +119,10 @@ def build_problem(cfg: dict, measures=None) -> Problem:
         measures = tuple(measures)
         bad = [m for m in measures if m not in avail]
         if bad:
-            raise ConfigError(f"unknown measure(s) {bad} for {cfg['name']}; known: {', '.join(avail)}")
+            raise ConfigError(f"unknown measure(s) {bad} for {cfg.name}; known: {', '.join(avail)}")
         if not measures:
             raise ConfigError("no measures selected")
-    sched = cfg["mlr"]["schedules"].get("sigma_s") if isinstance(cfg["mlr"]["schedules"], dict) else None
+    sched = cfg.mlr.schedules.get("sigma_s")
     inert = (SIGMA_PARAM,) if (has_rg and sched is not None and not lifted
                                and SIGMA_PARAM in ex.spec.free_names) else ()
     return Problem(ex, lifted, tuple(measures), inert)
