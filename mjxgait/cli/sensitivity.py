@@ -139,7 +139,7 @@ def _main(argv=None) -> int:
     args = _parser().parse_args(argv)
     setup_jax_env()
     from mjxgait.core.errors import ConfigError
-    from mjxgait.core.runinfo import Progress, provenance, r4
+    from mjxgait.core.runinfo import Progress, r4
     from mjxgait.scenario.config import load_config
     from mjxgait.scenario.sensitivity_problem import build_problem
 
@@ -148,8 +148,7 @@ def _main(argv=None) -> int:
     cfg = load_config(args.config, args.overrides)
     out = args.out or Path("runs") / f"sensitivity-{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     pb = build_problem(cfg, _split([args.measures]) if args.measures is not None else None)
-    names = pb.names
-    spec = pb.ex.spec
+    names, spec = pb.names, pb.ex.spec
     if args.params is not None:
         theta, source = load_params(spec, args.params, strict=args.strict), str(args.params)
     else:
@@ -165,10 +164,6 @@ def _main(argv=None) -> int:
     fd_idx = _match(_split(args.fd_check), names, "--fd-check") if args.fd_check else []
     check_out_dir(out, allow_nonempty=args.force, hint="use --force to overwrite it, or another --out")
 
-    import jax
-    import numpy as np
-    from mjxgait.analysis import sensitivity as sens
-    from mjxgait.analysis.smooth_measures import MEASURES
     say = Progress(args.quiet)
     for n in pb.inert:
         say(f"{n} is overridden by the mlr.schedules.sigma_s schedule: left out (derivative 0 by construction)")
@@ -176,19 +171,36 @@ def _main(argv=None) -> int:
         say(f"{k} = {d['value']:g} is held by the config: differentiating w.r.t. it as parameter {d['param']}"
             + (f" (the point's own {d['param']} = {lifted_from[d['param']]:g} was inert and is replaced)"
                if abs(lifted_from[d["param"]] - d["value"]) > 1e-6 else ""))
-    M = len(pb.measures)
-    S, N = args.seeds, args.pairs
-    scale = pb.ranges
-    fd_pts = sens.fd_points(theta, scale, fd_idx, args.fd_step) if fd_idx else None
+    say(f"{cfg.name}: {cfg.controller.arch} controller, point from {source}, {len(wrt)} of {len(names)} "
+        f"free parameters x {len(pb.measures)} measures, {cfg.duration_s:g}-s horizon -> {out}")
+    t0 = time.perf_counter()
+    res, est, reason = _estimate(pb, theta, wrt, fd_idx, args, say)
+    doc = _document(pb, theta, wrt, fd_idx, res, est, reason, args, source, time.perf_counter() - t0)
+    _write(out, doc, pb, args)
+    for n in doc["notes"]:
+        print(f"warning: {n}", file=sys.stderr)
+    print(f"{cfg.name}: {est} sensitivities of {len(pb.measures)} measures to {len(wrt)} parameters "
+          f"({args.seeds} seeds, {r4(doc['wall_s'])} s) -> {out}/sensitivity.json")
+    for m in pb.measures:
+        t = doc["top"][m][0]
+        print(f"  {m}: top {t['param']} {_num(t['normalized'])} +- {_num(t['normalized_se'])} per range")
+    return 0
+
+
+def _estimate(pb, theta, wrt, fd_idx, args, say):
+    """Run the chosen estimator: (Sensitivity, estimator, reason). ``auto`` first rolls out
+    the point (in the ES program's batch shape, so ES reuses that compile) and applies
+    :func:`mjxgait.analysis.sensitivity.choose_estimator`."""
+    import jax
+    from mjxgait.analysis import sensitivity as sens
+    from mjxgait.core.errors import ConfigError
+    cfg, M, S, N = pb.ex.cfg, len(pb.measures), args.seeds, args.pairs
+    fd_pts = sens.fd_points(theta, pb.ranges, fd_idx, args.fd_step) if fd_idx else None
     n_extra = 0 if fd_pts is None else len(fd_pts)
     key = jax.random.PRNGKey(cfg.seed)
-    say(f"{cfg.name}: {cfg.controller.arch} controller, point from {source}, "
-        f"{len(wrt)} of {len(names)} free parameters x {M} measures, {cfg.duration_s:g}-s horizon -> {out}")
-    t0 = time.perf_counter()
     est, reason, value = args.estimator, "requested", None
     es_batch = min(args.batch, 2 * S * N + n_extra)
-    body = any(m != "rhythm_hz" for m in pb.measures)
-    if est == "auto" and not body:
+    if est == "auto" and "rhythm_hz" in pb.measures and M == 1:
         est, reason = sens.choose_estimator(body_measures=False, ground_contact=False)
         say(f"auto -> {est}: {reason}")
     elif est == "auto":
@@ -205,19 +217,26 @@ def _main(argv=None) -> int:
     if est == "fwd":
         n_jvp = len(wrt) * (2 * S + 1 if sigma > 0 else 1) + n_extra
         with say.step(f"forward mode: {n_jvp} jvps of the {cfg.duration_s:g}-s rollout (compiling first)"):
-            res = sens.fwd_sensitivity(pb.evaluate, theta, scale, wrt, sigma=sigma, seeds=S, key=key,
+            res = sens.fwd_sensitivity(pb.evaluate, theta, pb.ranges, wrt, sigma=sigma, seeds=S, key=key,
                                        batch=args.batch, extra_points=fd_pts)
     else:
         with say.step(f"ES: {2 * S * N + n_extra + (value is None)} rollouts of {cfg.duration_s:g} s"):
-            res = sens.es_sensitivity(pb.evaluate_jit, theta, scale, wrt, sigma=sigma, pairs=N, seeds=S,
+            res = sens.es_sensitivity(pb.evaluate_jit, theta, pb.ranges, wrt, sigma=sigma, pairs=N, seeds=S,
                                       key=key, batch=es_batch, extra_points=fd_pts, value=value)
-    wall = time.perf_counter() - t0
-    value = res.value
-    _check_point(value, M)
-    contact = bool(value[M] > sens.CONTACT_THRESHOLD_BW)
-    limits = float(value[M + 1])
+    _check_point(res.value, M)
+    return res, est, reason
 
-    # -- assemble (measures only; the diagnostic columns stay out of the map) ----------------
+
+def _document(pb, theta, wrt, fd_idx, res, est, reason, args, source, wall) -> dict:
+    """Everything of ``sensitivity.json`` (measures only: the diagnostic columns of
+    :meth:`Problem.evaluate` stay out of the map)."""
+    import numpy as np
+    from mjxgait.analysis import sensitivity as sens
+    from mjxgait.analysis.smooth_measures import MEASURES
+    from mjxgait.core.runinfo import provenance
+    cfg, names, spec, scale = pb.ex.cfg, pb.names, pb.ex.spec, pb.ranges
+    M, value = len(pb.measures), res.value
+    contact, limits = bool(value[M] > sens.CONTACT_THRESHOLD_BW), float(value[M + 1])
     rows = [names[i] for i in wrt]
     # a derivative is reported only with an error bar: at least two seeds with a finite estimate
     two = res.n_ok[:, :M] >= 2
@@ -225,79 +244,76 @@ def _main(argv=None) -> int:
     sig = sens.significant(mean, se, res.dof[:, :M])
     rng = scale[wrt].astype(np.float64)
     nmean, nse = sens.normalized(mean, rng), sens.normalized(se, rng)
-    units = [MEASURES[m][0] for m in pb.measures]
     top = {}
-    for m, lst in zip(pb.measures, sens.top_k(nmean, nse, rows, args.top)):
-        j = pb.measures.index(m)
+    for j, (m, lst) in enumerate(zip(pb.measures, sens.top_k(nmean, nse, rows, args.top))):
         top[m] = [dict(param=p, normalized=_f(v), normalized_se=_f(e),
                        derivative=_f(mean[rows.index(p), j]), derivative_se=_f(se[rows.index(p), j]),
                        significant=bool(sig[rows.index(p), j]))
                   for p, v, e in lst]
-    nonfinite = [m for j, m in enumerate(pb.measures) if not np.all(two[:, j])]
     notes = []
+    nonfinite = [m for j, m in enumerate(pb.measures) if not np.all(two[:, j])]
     if nonfinite:
         why = ("the forward tangent overflowed (through ground contact); use --estimator es for them"
                if est == "fwd" else "rollouts failed or the measure was undefined")
         notes.append(f"fewer than 2 seeds gave a finite derivative for some parameters of "
                      f"{', '.join(nonfinite)}: not reported (null); {why}")
-    if (contact or limits > 0) and est == "fwd" and body:
-        notes.append("the nominal rollout has " + " and ".join(
-            w for w, on in (("ground contact", contact), (f"joints on their limits ({100 * limits:.0f} % of "
-                                                           "samples)", limits > 0)) if on)
-            + ": forward-mode derivatives of body measures pass through MJX constraints and describe "
-              "roughness, not trend (see choose_estimator); --estimator es smooths over it")
+    if (contact or limits > 0) and est == "fwd" and any(m != "rhythm_hz" for m in pb.measures):
+        what = [w for w, on in (("ground contact", contact),
+                                (f"joints on their limits ({100 * limits:.0f} % of samples)", limits > 0)) if on]
+        notes.append(f"the nominal rollout has {' and '.join(what)}: forward-mode derivatives of body "
+                     "measures pass through MJX constraints and describe roughness, not trend (see "
+                     "choose_estimator); --estimator es smooths over it")
     fd = None
     if fd_idx:
         fdv = sens.fd_derivative(res.extra[:, :M], scale, fd_idx, args.fd_step)
-        fd = {names[i]: {m: dict(fd=_f(fdv[k, j]),
-                                 estimate=_f(mean[wrt.index(i), j]) if i in wrt else None,
-                                 estimate_se=_f(se[wrt.index(i), j]) if i in wrt else None,
-                                 at_point=_f(res.at_point[wrt.index(i), j]) if i in wrt else None)
+        at = lambda a, i, j: _f(a[wrt.index(i), j]) if i in wrt else None  # noqa: E731
+        fd = {names[i]: {m: dict(fd=_f(fdv[k, j]), estimate=at(mean, i, j), estimate_se=at(se, i, j),
+                                 at_point=at(res.at_point, i, j))
                          for j, m in enumerate(pb.measures)}
               for k, i in enumerate(fd_idx)}
+    cpgs = getattr(pb.ex.ctrl, "cpg_names", ())
     doc = {
         "config": cfg.name, "params_source": source,
         "point": {n: float(v) for n, v in zip(names, theta)},
         "lifted": pb.lifted, "inert": list(pb.inert),
         "parameters": [dict(name=names[i], value=float(theta[i]), lower=float(spec.lower()[i]),
-                            upper=float(spec.upper()[i]), range=float(scale[i]),
-                            group=sens.group_of(names[i]),
-                            kind=sens.group_kind(sens.group_of(names[i]), getattr(pb.ex.ctrl, "cpg_names", ())))
-                       for i in wrt],
+                            upper=float(spec.upper()[i]), range=float(scale[i]), group=sens.group_of(names[i]),
+                            kind=sens.group_kind(sens.group_of(names[i]), cpgs)) for i in wrt],
         "measures": [dict(name=m, unit=MEASURES[m][0], description=MEASURES[m][1], value=_f(value[j]))
                      for j, m in enumerate(pb.measures)],
-        "estimator": dict(name=est, requested=args.estimator, reason=reason, sigma=sigma,
-                          pairs=res.pairs, seeds=S, evaluations=res.evaluations),
+        "estimator": dict(name=est, requested=args.estimator, reason=reason, sigma=res.sigma,
+                          pairs=res.pairs, seeds=args.seeds, evaluations=res.evaluations),
         "ground_contact": contact, "peak_foot_load_bw": _f(value[M]), "joint_limit_fraction": limits,
-        "horizon_s": cfg.duration_s, "skip_s": cfg.objective.skip_s,
-        "device": _device(), "wall_s": wall,
+        "horizon_s": cfg.duration_s, "skip_s": cfg.objective.skip_s, "device": _device(), "wall_s": wall,
         "sensitivity": dict(rows=rows, cols=list(pb.measures), mean=_grid(mean), std=_grid(std), se=_grid(se),
                             n_ok=np.asarray(res.n_ok[:, :M]).tolist(), dof=np.asarray(res.dof[:, :M]).tolist(),
-                            significant=sig.tolist(),
-                            normalized_mean=_grid(nmean), normalized_se=_grid(nse),
+                            significant=sig.tolist(), normalized_mean=_grid(nmean), normalized_se=_grid(nse),
                             at_point=_grid(res.at_point[:, :M]),
                             per_seed=[_grid(x) for x in res.per_seed[:, :, :M]]),
         "top": top, "fd_check": fd, "fd_step": args.fd_step if fd_idx else None, "notes": notes,
         **provenance(cfg.seed),
     }
     doc["units"] = {**UNITS, **{m: MEASURES[m][0] for m in pb.measures}}
+    return doc
+
+
+def _write(out: Path, doc: dict, pb, args) -> None:
+    """sensitivity.json, top<K>.md and (unless --no-figures) the heat map sensitivity.png."""
+    import numpy as np
+    from mjxgait.analysis.smooth_measures import MEASURES
     (out / "sensitivity.json").write_text(json.dumps(doc, indent=1, allow_nan=False))
-    (out / f"top{args.top}.md").write_text(_top_markdown(cfg.name, f"{est} (sigma {sigma:g}, {S} seeds)",
-                                                         pb.measures, units, top))
+    e, cfg = doc["estimator"], pb.ex.cfg
+    units = [MEASURES[m][0] for m in pb.measures]
+    (out / f"top{args.top}.md").write_text(_top_markdown(
+        cfg.name, f"{e['name']} (sigma {e['sigma']:g}, {e['seeds']} seeds)", pb.measures, units, doc["top"]))
     if not args.no_figures:
         from mjxgait.output.plots_sensitivity import heatmap
-        heatmap(rows, pb.measures, units, nmean, sig, out / "sensitivity.png",
-                title=f"{cfg.name}: {est}, sigma {sigma:g} of range, {S} seeds, "
+        s = doc["sensitivity"]
+        nmean = np.array([[np.nan if v is None else v for v in r] for r in s["normalized_mean"]])
+        heatmap(s["rows"], pb.measures, units, nmean, np.array(s["significant"]), out / "sensitivity.png",
+                title=f"{cfg.name}: {e['name']}, sigma {e['sigma']:g} of range, {e['seeds']} seeds, "
                       f"{cfg.duration_s:g}-s horizon; dot: not different from 0 (t test, 95 %)",
                 cpg_names=getattr(pb.ex.ctrl, "cpg_names", ()))
-    for n in notes:
-        print(f"warning: {n}", file=sys.stderr)
-    print(f"{cfg.name}: {est} sensitivities of {M} measures to {len(rows)} parameters "
-          f"({S} seeds, {r4(wall)} s) -> {out}/sensitivity.json")
-    for m in pb.measures:
-        t = top[m][0]
-        print(f"  {m}: top {t['param']} {_num(t['normalized'])} +- {_num(t['normalized_se'])} per range")
-    return 0
 
 
 def main(argv=None) -> int:
