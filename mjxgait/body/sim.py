@@ -39,7 +39,10 @@ class SimConfig:
     fall_height: pelvis height [m] under which the candidate has fallen; max_trunk_lean:
     |trunk angle| [rad] over which it has fallen; init_speed: initial forward pelvis
     speed [m/s]; harness: supportive harness (thesis §3.3.2.1); init_pose: "stand" (the
-    model's keyframe) or "walk" (:data:`WALK_POSE`, right heel strike).
+    model's keyframe) or "walk" (:data:`WALK_POSE`, right heel strike); remat: wrap each
+    record-sample scan step in ``jax.checkpoint``, so reverse mode stores only the carry per
+    record sample and recomputes its ticks (same values; memory O(n_records) instead of
+    O(physics steps)).
     """
 
     duration_s: float = 3.0
@@ -51,6 +54,7 @@ class SimConfig:
     harness: mdl.HarnessConfig = field(default_factory=mdl.HarnessConfig)
     unroll: int = 1
     init_pose: str = "stand"
+    remat: bool = False
 
     def __post_init__(self):
         if self.init_pose not in INIT_POSES:
@@ -208,7 +212,10 @@ def rollout_advance(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: ja
     """Continue one candidate by ``n_records`` record samples (static int):
     ``(carry, (Trajectory, aux, qpos))`` with a leading time axis of n_records. Chaining
     advances gives exactly the samples of one longer rollout."""
-    return jax.lax.scan(_stepper(gm, ctrl, cfg, p), carry, None, length=int(n_records))
+    body = _stepper(gm, ctrl, cfg, p)
+    if cfg.remat:
+        body = jax.checkpoint(body)
+    return jax.lax.scan(body, carry, None, length=int(n_records))
 
 
 def rollout_metrics(gm: "mdl.GaitModel", cfg: SimConfig, carry: _Carry) -> Metrics:
