@@ -1,0 +1,72 @@
+"""Markdown tables of one or more ``scripts/gradient_study.py`` JSON results (e.g. a CPU run
+and a GPU run), one section per file, for docs/gradients.md.
+
+    python scripts/gradient_table.py cpu.json [gpu.json ...] > table.md
+
+Per cell and estimator: cosine with the reference ES gradient (mean ± std over seeds),
+relative spread of the gradient across seeds, the exact loss's improvement after the budget
+(mean ± std; > 0 is better), and its cost per seed in rollouts, simulated seconds and wall
+seconds (after compile), and the improvement per simulated second and per wall second.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+ORDER = ("fo", "fo_smooth", "fo_ms", "jvp", "es", "cma", "random")
+
+
+def f(x, nd=3):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    if x != 0 and (abs(x) < 10 ** -nd or abs(x) >= 1e4):
+        return f"{x:.{max(nd - 1, 1)}e}"
+    return f"{x:.{nd}f}"
+
+
+def table(res: dict) -> str:
+    s = res.get("settings", {})
+    lines = [f"### {res.get('device', '?')}, jax {res.get('jax', '?')} "
+             f"({res.get('cpu_count', '?')} host cores; {res.get('started', '')})", "",
+             f"seeds {s.get('seeds')}, K {s.get('K')} rollouts per estimate, {s.get('steps')} Adam steps "
+             f"(lr {s.get('lr')}) or CMA generations, sigma {s.get('sigma')} (z), reference: "
+             f"{s.get('ref_pairs')} antithetic pairs", "",
+             "| cell | n | estimator | cos vs ref (± sd) | rel. spread | non-finite | gain (± sd) | "
+             "rollouts | sim s | wall s | gain / sim s | gain / wall s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in res["cells"]:
+        if "error" in c:
+            lines.append(f"| {c['name']} | | *failed: {c['error'][:80]}* | | | | | | | | | |")
+            continue
+        first = True
+        for name in ORDER:
+            e = c["estimators"].get(name)
+            if e is None:
+                continue
+            cell = (f"{c['name']} (ref split-half cos {f(c['ref_half_cos'], 2)}; compile "
+                    + ", ".join(f"{k} {v:.0f} s" for k, v in c["compile_s"].items()) + ")") if first else ""
+            n = str(c["n_free"]) if first else ""
+            first = False
+            cos = f"{f(e['cos_mean'])} ± {f(e['cos_std'])}" if "cos_mean" in e else "–"
+            nonf = f"{e['nonfinite_first']}/{c['seeds']}" if "nonfinite_first" in e else "–"
+            lines.append(
+                f"| {cell} | {n} | {name} | {cos} | {f(e.get('rel_std'), 2)} | {nonf} | "
+                f"{f(e['gain_mean'], 4)} ± {f(e['gain_std'], 4)} | {e['rollouts_per_seed']} | "
+                f"{f(e['sim_s_per_seed'], 1)} | {f(e['wall_s_all_seeds'] / c['seeds'], 2)} | "
+                f"{f(e['gain_per_sim_s'], 4)} | {f(e['gain_per_wall_s'], 4)} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    paths = [Path(p) for p in (argv if argv is not None else sys.argv[1:])]
+    if not paths:
+        print(__doc__, file=sys.stderr)
+        return 2
+    print("\n".join(table(json.loads(p.read_text())) for p in paths))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
