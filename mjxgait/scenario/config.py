@@ -102,10 +102,12 @@ DEFAULTS: dict[str, Any] = {
         "devices": 1,               # shard the population over N local devices; 0 = all
         "checkpoint_every": 1,
         "init": "defaults",         # initial mean: "defaults" | "shipped" (sweeps/params/<name>.json)
-        "refine_steps": 0,
-        "refine_lr": 0.02,
-        "refine_clip": 1.0,
-        "refine_duration_s": 1.0,
+        "refine_steps": -1,         # gradient refinement after the search; -1 = the problem
+        "refine_lr": 0.0,           #   class's default (mjxgait.refine.REFINE_DEFAULTS: off on
+        "refine_clip": 1.0,         #   contact problems), 0 = off; lr, horizon, perturbation
+        "refine_duration_s": 0.0,   #   scale 0 / perturb -1 = class default
+        "refine_perturb": -1,       # Gaussian-smoothing perturbations per step (0 = none)
+        "refine_perturb_scale": 0.0,  # their scale in z units
         "max_wall_s": 0.0,          # > 0: end the search (normally) after this many seconds of this run
         "fidelity": {               # multi-fidelity evaluation (mjxgait.search.fidelity); off when empty
             "stages_s": [],         # stage end times [s] before the full duration, increasing
@@ -149,9 +151,10 @@ RANGES = {
     "objective.robust_speed": (0.0, 5.0),
     "optimizer.population": (1, 10**7), "optimizer.generations": (0, 10**6),
     "optimizer.sigma_init": (0.0, 10.0), "optimizer.restarts": (0, 1000),
-    "optimizer.checkpoint_every": (0, None), "optimizer.refine_steps": (0, 10**6),
+    "optimizer.checkpoint_every": (0, None), "optimizer.refine_steps": (-1, 10**6),
     "optimizer.refine_lr": (0.0, 10.0), "optimizer.refine_clip": (0.0, None),
-    "optimizer.refine_duration_s": (0.0, 3600.0), "output.video_fps": (1, 240),
+    "optimizer.refine_duration_s": (0.0, 3600.0), "optimizer.refine_perturb": (-1, 4096),
+    "optimizer.refine_perturb_scale": (0.0, 10.0), "output.video_fps": (1, 240),
 }
 
 

@@ -1,7 +1,11 @@
 """Gradient refinement (optax) of a CMA-ES result through the differentiable rollout.
 
 Works in the smooth sigmoid space of :func:`mjxgait.search.bounds.to_bounded` so the bounds
-hold; see :func:`refine`.
+hold; see :func:`refine`. :func:`problem_class` and :data:`REFINE_DEFAULTS` are the one
+place where the refinement defaults per problem class live (chosen from the gradient study,
+docs/gradients.md); :func:`refine_settings` resolves a config's ``optimizer.refine_*`` keys
+against them. :func:`random_sign_baseline` is the matched chance baseline the sweep reports
+next to the refinement's gain.
 """
 from __future__ import annotations
 
@@ -109,3 +113,73 @@ def refine(score_fn: Callable, theta0, spec: ParamSpec, *, steps: int = 100, lr:
     return RefineResult(cands[j], float(ex[j]), float(ex[0]), improved, snap_steps[j - 1] if j > 0 else -1,
                         np.array(values), np.array(gnorms), np.array(skipped), np.asarray(to_bounded(z, lo, hi)),
                         np.array(snap_steps), ex[1:])
+
+
+# -- defaults per problem class (from docs/gradients.md) ---------------------------------------
+#: Refinement settings per problem class. ``steps`` Adam steps, ``lr`` Adam step in z units,
+#: ``duration_s`` differentiated horizon [s] (capped at the config's duration), ``n_perturb`` /
+#: ``perturb_scale`` Gaussian smoothing (perturbations per step, scale in z units).
+REFINE_DEFAULTS: dict[str, dict] = {
+    "held": {"steps": 20, "lr": 0.02, "duration_s": 2.0, "n_perturb": 0, "perturb_scale": 0.0},
+    "harness": {"steps": 0, "lr": 0.02, "duration_s": 1.0, "n_perturb": 4, "perturb_scale": 0.05},
+    "contact": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 4, "perturb_scale": 0.05},
+}
+#: Config sentinels meaning "the class default": optimizer.refine_steps / refine_perturb = -1,
+#: refine_lr / refine_duration_s / refine_perturb_scale = 0.
+AUTO = {"steps": -1, "lr": 0.0, "duration_s": 0.0, "n_perturb": -1, "perturb_scale": 0.0}
+_KEYS = {"steps": "refine_steps", "lr": "refine_lr", "duration_s": "refine_duration_s",
+         "n_perturb": "refine_perturb", "perturb_scale": "refine_perturb_scale"}
+#: Controller architectures that do not walk: the harness holds the body and one joint swings;
+#: the limp feet at most brush the floor (docs/gallery.md, §5.1), the smoothest rollouts here.
+HELD_ARCHS = ("single_joint",)
+
+
+def problem_class(cfg: dict) -> str:
+    """The refinement class of a resolved config: ``"held"`` (a controller that does not
+    walk, in the harness: :data:`HELD_ARCHS`), ``"harness"`` (walking in the harness: foot
+    contacts, part of the weight on the harness) or ``"contact"`` (harness-free: the feet
+    carry the body through every contact)."""
+    if not cfg["harness"]["enabled"]:
+        return "contact"
+    return "held" if cfg["controller"]["arch"] in HELD_ARCHS else "harness"
+
+
+def refine_settings(cfg: dict) -> dict:
+    """Effective refinement settings of a config: each ``optimizer.refine_*`` key, or the
+    :data:`REFINE_DEFAULTS` of :func:`problem_class` where the key holds its :data:`AUTO`
+    sentinel. Returns ``{"class", "steps", "lr", "duration_s" (capped at duration_s),
+    "n_perturb", "perturb_scale", "clip"}``."""
+    o = cfg["optimizer"]
+    cls = problem_class(cfg)
+    out = {"class": cls}
+    for k, key in _KEYS.items():
+        v = o[key]
+        out[k] = REFINE_DEFAULTS[cls][k] if v == AUTO[k] else v
+    out["duration_s"] = min(float(out["duration_s"]), float(cfg["duration_s"]))
+    if out["n_perturb"] > 0 and out["perturb_scale"] <= 0:
+        out["perturb_scale"] = REFINE_DEFAULTS["contact"]["perturb_scale"]
+    out["clip"] = o["refine_clip"]
+    return out
+
+
+def random_sign_baseline(exact_fn: Callable, theta0, spec: ParamSpec, n: int, step: float,
+                         seed: int = 0, maximize: bool = True) -> dict:
+    """The matched chance baseline of a refinement: a random sign walk in z from theta0 with
+    ``step`` per coordinate per iterate (Adam's per-coordinate step size), ``n`` iterates
+    scored by ``exact_fn(theta (n + 1, n_free)) -> (n + 1,)`` (theta0 first: the same batch
+    shape as :func:`refine`'s exact scoring, so one compiled program serves both). Gain
+    exactly as the refinement's: best iterate minus theta0 if it improves, else 0.
+    Returns ``{"kind": "random_sign", "gain", "evaluations": n, "value0", "best"}``."""
+    lo, hi = jnp.asarray(spec.lower()), jnp.asarray(spec.upper())
+    z = np.asarray(to_unbounded(jnp.asarray(theta0, jnp.float32), lo, hi))
+    rng = np.random.default_rng(seed)
+    walk = np.cumsum(step * rng.choice([-1.0, 1.0], size=(n, z.size)), axis=0).astype(np.float32)
+    cands = np.concatenate([np.asarray(theta0, np.float32)[None],
+                            np.asarray(to_bounded(jnp.asarray(z[None] + walk), lo, hi))])
+    v = np.asarray(exact_fn(jnp.asarray(cands)), np.float64).reshape(n + 1)
+    sign = 1.0 if maximize else -1.0
+    vs = np.where(np.isfinite(v), sign * v, -np.inf)
+    j = int(np.argmax(vs[1:])) + 1 if n else 0
+    gain = float(max(vs[j] - vs[0], 0.0)) if n and np.isfinite(vs[0]) else 0.0
+    return {"kind": "random_sign", "gain": gain, "evaluations": int(n), "value0": float(v[0]),
+            "best": float(v[j]) if n else float(v[0]), "step": float(step), "seed": int(seed)}
