@@ -23,30 +23,49 @@ import numpy as np
 from mjxgait.cli.common import add_config_args, check_out_dir, load_params, run_main, setup_jax_env
 
 
-def _refine(cfg, ex, theta, quiet):
-    """Gradient refinement of ``theta`` on a shorter horizon; kept only if the exact
-    (full-duration) fitness improves. Returns (theta, info dict)."""
+def _refine(cfg, ex, theta, quiet, rs=None):
+    """Gradient refinement of ``theta`` on a shorter horizon (settings: ``rs``, default
+    :func:`mjxgait.search.refine.refine_settings` of ``cfg``); kept only if the exact
+    (full-duration) fitness improves. Next to its gain, the matched chance baseline: a random
+    sign walk with Adam's step size scored at as many exact evaluations
+    (:func:`mjxgait.search.refine.random_sign_baseline`). Returns (theta, info dict)."""
+    import dataclasses
+
+    import jax
     import jax.numpy as jnp
 
     from mjxgait.scenario.experiment import build_experiment
-    from mjxgait.search.refine import refine
+    from mjxgait.search.refine import random_sign_baseline, refine, refine_settings
 
-    o = cfg.optimizer
-    short = cfg.with_(duration_s=min(o.refine_duration_s, cfg.duration_s))
+    rs = refine_settings(cfg) if rs is None else rs
+    short = cfg.with_(duration_s=rs["duration_s"])
     ex_s = build_experiment(short)
+    ex_s = dataclasses.replace(ex_s, sim_cfg=dataclasses.replace(ex_s.sim_cfg, remat=True))
 
     def smooth(th):
         fit, _ = ex_s.score(ex_s.rollout(th[None]), smooth_temperature=0.02)
         return jnp.nan_to_num(fit[0], nan=-1e3)
 
+    exact = jax.jit(ex.fitness)                     # one program for refine's and the baseline's batch
     t0 = time.perf_counter()
-    rr = refine(smooth, theta, ex.spec, steps=o.refine_steps, lr=o.refine_lr,
-                clip_norm=o.refine_clip, exact_fn=ex.fitness, progress=not quiet)
-    info = {"steps": o.refine_steps, "horizon_s": short.duration_s, "improved": bool(rr.improved),
-            "exact_before": float(rr.value0), "exact_after": float(rr.value),
+    rr = refine(smooth, theta, ex.spec, steps=rs["steps"], lr=rs["lr"], clip_norm=rs["clip"],
+                n_perturb=rs["n_perturb"], perturb_scale=rs["perturb_scale"],
+                key=jax.random.PRNGKey(cfg.seed), exact_fn=exact, progress=not quiet)
+    wall = time.perf_counter() - t0
+    n_eval = len(rr.eval_steps)
+    t1 = time.perf_counter()
+    base = random_sign_baseline(exact, theta, ex.spec, n_eval, rs["lr"], seed=cfg.seed)
+    base["wall_s"] = time.perf_counter() - t1
+    gain = float(rr.value - rr.value0) if np.isfinite(rr.value0) and np.isfinite(rr.value) else 0.0
+    info = {"class": rs["class"], "steps": rs["steps"], "lr": rs["lr"], "horizon_s": rs["duration_s"],
+            "n_perturb": rs["n_perturb"], "perturb_scale": rs["perturb_scale"],
+            "improved": bool(rr.improved), "exact_before": float(rr.value0), "exact_after": float(rr.value),
+            "gain": gain, "evaluations": n_eval,
+            "gradient_rollouts": rs["steps"] * max(1, rs["n_perturb"]),
             "skipped_steps": int(np.sum(rr.skipped)),
             "grad_norm_median": float(np.nanmedian(rr.grad_norms)) if len(rr.grad_norms) else None,
-            "wall_s": time.perf_counter() - t0}
+            "wall_s": wall, "baseline": base,
+            "beats_baseline": bool(gain > base["gain"])}
     return (np.asarray(rr.theta) if rr.improved else theta), info
 
 
@@ -154,10 +173,16 @@ def _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0) -> int:
     except CheckpointError as e:
         raise ConfigError(str(e)) from None
     theta = np.asarray(res.best_theta)
+    from mjxgait.search.refine import refine_settings
+    rs = refine_settings(cfg)
     refine_info = None
-    if o.refine_steps > 0 and np.all(np.isfinite(theta)):
-        say(f"gradient refinement of the best ({o.refine_steps} steps)")
-        theta, refine_info = _refine(cfg, ex, theta, args.quiet)
+    if rs["steps"] > 0 and np.all(np.isfinite(theta)):
+        say(f"gradient refinement of the best ({rs['steps']} steps, {rs['class']} defaults "
+            f"where not set; then the matched random-sign baseline)")
+        theta, refine_info = _refine(cfg, ex, theta, args.quiet, rs)
+    elif o.refine_steps == -1:
+        refine_info = {"class": rs["class"], "steps": 0,
+                       "note": "off by default for this problem class (docs/gradients.md)"}
     say("evaluating the best parameters in full (-> best/)")
     ev = evaluate_one(ex, theta, say=say)
     best_params = ex.spec.save(out / "best_params.json", theta, fitness=ev["fitness"],

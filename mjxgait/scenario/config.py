@@ -103,7 +103,7 @@ DEFAULTS: dict[str, Any] = {
         "checkpoint_every": 1,
         "init": "defaults",         # initial mean: "defaults" | "shipped" (sweeps/params/<name>.json)
         "refine_steps": -1,         # gradient refinement after the search; -1 = the problem
-        "refine_lr": 0.0,           #   class's default (mjxgait.refine.REFINE_DEFAULTS: off on
+        "refine_lr": 0.0,           #   class's default (mjxgait.search.refine.REFINE_DEFAULTS: off on
         "refine_clip": 1.0,         #   contact problems), 0 = off; lr, horizon, perturbation
         "refine_duration_s": 0.0,   #   scale 0 / perturb -1 = class default
         "refine_perturb": -1,       # Gaussian-smoothing perturbations per step (0 = none)
@@ -464,6 +464,8 @@ class OptimizerSection(_Section):
     refine_lr: float
     refine_clip: float
     refine_duration_s: float
+    refine_perturb: int
+    refine_perturb_scale: float
     max_wall_s: float
     fidelity: FidelitySection
 

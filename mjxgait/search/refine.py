@@ -139,9 +139,9 @@ def problem_class(cfg: dict) -> str:
     walk, in the harness: :data:`HELD_ARCHS`), ``"harness"`` (walking in the harness: foot
     contacts, part of the weight on the harness) or ``"contact"`` (harness-free: the feet
     carry the body through every contact)."""
-    if not cfg["harness"]["enabled"]:
+    if not cfg.harness.enabled:
         return "contact"
-    return "held" if cfg["controller"]["arch"] in HELD_ARCHS else "harness"
+    return "held" if cfg.controller.arch in HELD_ARCHS else "harness"
 
 
 def refine_settings(cfg: dict) -> dict:
@@ -149,16 +149,16 @@ def refine_settings(cfg: dict) -> dict:
     :data:`REFINE_DEFAULTS` of :func:`problem_class` where the key holds its :data:`AUTO`
     sentinel. Returns ``{"class", "steps", "lr", "duration_s" (capped at duration_s),
     "n_perturb", "perturb_scale", "clip"}``."""
-    o = cfg["optimizer"]
+    o = cfg.optimizer
     cls = problem_class(cfg)
     out = {"class": cls}
     for k, key in _KEYS.items():
-        v = o[key]
+        v = getattr(o, key)
         out[k] = REFINE_DEFAULTS[cls][k] if v == AUTO[k] else v
-    out["duration_s"] = min(float(out["duration_s"]), float(cfg["duration_s"]))
+    out["duration_s"] = min(float(out["duration_s"]), float(cfg.duration_s))
     if out["n_perturb"] > 0 and out["perturb_scale"] <= 0:
         out["perturb_scale"] = REFINE_DEFAULTS["contact"]["perturb_scale"]
-    out["clip"] = o["refine_clip"]
+    out["clip"] = o.refine_clip
     return out
 
 
