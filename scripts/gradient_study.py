@@ -73,7 +73,7 @@ def _mod(old: str, new: str):
 
 
 sim = _mod("sim", "body.sim")
-_opt = _mod("optimize", "search.optimize")
+_opt = _mod("optimize", "search.bounds")
 to_bounded, to_unbounded = _opt.to_bounded, _opt.to_unbounded
 
 SMOOTH_T = 0.02          # xcorr softmax temperature of the differentiated loss (as the sweep's refine)
