@@ -86,7 +86,7 @@ class Cell:
     """One study cell. ``horizon``: differentiated / searched rollout [s]; ``exact_horizon``:
     the exact loss's rollout [s] (> horizon: the short-horizon variant); ``soft``: first-order
     estimators use a softer contact (:data:`SOFT_SOLREF`), everything else the real model;
-    ``ms``: number of multiple-shooting segments (0 = none)."""
+    ``ms``: also the truncated (multiple-shooting) reverse-mode estimator ``fo_ms``."""
 
     name: str
     config: str
@@ -95,7 +95,7 @@ class Cell:
     loss: str = "fitness"
     exact_horizon: float | None = None
     soft: bool = False
-    ms: int = 0
+    ms: bool = False
     params: str | None = None   # a sweeps/params JSON; default: the config's shipped, else defaults
 
 
@@ -105,24 +105,29 @@ HUMAN = ("optimizer.fidelity.stages_s=[]", "optimizer.fidelity.keep=[]")
 def all_cells() -> list[Cell]:
     """Every cell, cheapest-first within a config so that a run cut short still covers each
     problem: single joint, the human walk and its variants, open loop, the CPG walk, joint6,
-    then the 5-s horizons."""
-    sj = Cell("single_joint@2s", "single_joint", 2.0, loss="freq_amp")
-    hw = [Cell(f"human_walk@{h:g}s", "human_walk", h, HUMAN) for h in (0.5, 1.0, 2.0)]
-    var = [Cell("human_walk@2s+ms4", "human_walk", 2.0, HUMAN, ms=4),
-           Cell("human_walk@0.5s->2s", "human_walk", 0.5, HUMAN, exact_horizon=2.0),
-           Cell("human_walk@1s+soft", "human_walk", 1.0, HUMAN, soft=True)]
-    ol = Cell("openloop@2s", "default", 2.0, ("objective.weights={xcorr=1.0, joint_rmse=1.0}",))
+    then the longer horizons. The CPU run of docs/gradients.md ran the first five."""
+    sj = [Cell("single_joint@1s", "single_joint", 1.0, loss="freq_amp")]
+    hw = [Cell("human_walk@0.5s", "human_walk", 0.5, HUMAN),
+          Cell("human_walk@1s+ms2", "human_walk", 1.0, HUMAN, ms=True),
+          Cell("human_walk@0.5s->1s", "human_walk", 0.5, HUMAN, exact_horizon=1.0),
+          Cell("human_walk@0.5s+soft", "human_walk", 0.5, HUMAN, soft=True)]
+    more = [Cell("single_joint@2s", "single_joint", 2.0, loss="freq_amp"),
+            Cell("human_walk@2s+ms4", "human_walk", 2.0, HUMAN, ms=True),
+            Cell("human_walk@0.5s->2s", "human_walk", 0.5, HUMAN, exact_horizon=2.0),
+            Cell("human_walk@1s+soft", "human_walk", 1.0, HUMAN, soft=True),
+            Cell("openloop@2s", "default", 2.0, ("objective.weights={xcorr=1.0, joint_rmse=1.0}",))]
     cpg = [Cell(f"human_walk_cpg@{h:g}s", "human_walk_cpg", h, HUMAN) for h in (0.5, 1.0, 2.0)]
-    j6 = Cell("joint6@2s", "joint6_walk", 2.0, ("objective.skip_s=0.5",))
-    long = [Cell("human_walk@5s", "human_walk", 5.0, HUMAN), Cell("human_walk_cpg@5s", "human_walk_cpg", 5.0, HUMAN)]
-    return [sj, *hw, *var, ol, *cpg, j6, *long]
+    j6 = [Cell("joint6@2s", "joint6_walk", 2.0, ("objective.skip_s=0.5",))]
+    long = [Cell("human_walk@5s", "human_walk", 5.0, HUMAN, ms=True), Cell("human_walk_cpg@5s", "human_walk_cpg", 5.0, HUMAN)]
+    return [*sj, *hw, *more, *cpg, *j6, *long]
 
 
 def smoke_cells() -> list[Cell]:
+    """Two tiny cells that between them take every code path (the loss of a freq/amp fit,
+    the walking objective, soft contact, truncation, a longer exact horizon)."""
     return [Cell("single_joint@0.2s", "single_joint", 0.2, loss="freq_amp"),
-            Cell("human_walk@0.1s+soft", "human_walk", 0.1, HUMAN, soft=True),
-            Cell("human_walk@0.1s->0.2s", "human_walk", 0.1, HUMAN, exact_horizon=0.2),
-            Cell("human_walk@0.2s+ms2", "human_walk", 0.2, HUMAN, ms=2)]
+            Cell("human_walk@0.2s+soft+ms->0.3s", "human_walk", 0.2, HUMAN, exact_horizon=0.3,
+                 soft=True, ms=True)]
 
 
 # -- losses ---------------------------------------------------------------------------------
@@ -552,7 +557,8 @@ def run_cell(cell: Cell, a) -> dict:
 
 def _summarise(g0, g_ref, ex0, ex1, rollouts, wall_s, S, cell, nonfinite_first=0, nonfinite_all=0):
     """Per-estimator numbers: per-seed lists plus mean / std across seeds."""
-    gain = (np.asarray(ex0) - np.asarray(ex1)).astype(float)               # > 0: the exact loss fell
+    gain = (np.asarray(ex0, np.float64) - np.asarray(ex1, np.float64))
+    g0 = None if g0 is None else np.asarray(g0, np.float64)                # float32 norms overflow               # > 0: the exact loss fell
     sim_s = rollouts * cell.horizon                                        # per seed
     wall_seed = wall_s / S
     r = {"rollouts_per_seed": rollouts, "sim_s_per_seed": sim_s, "wall_s_all_seeds": wall_s,

@@ -15,6 +15,8 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ORDER = ("fo", "fo_smooth", "fo_ms", "jvp", "es", "cma", "random")
 
 
@@ -26,6 +28,22 @@ def f(x, nd=3):
     return f"{x:.{nd}f}"
 
 
+def rel_spread(e) -> float | None:
+    """sqrt(mean_s ||g_s - mean g||^2) / ||mean g|| from the raw first gradients, in float64
+    (the study's float32 value overflows where contact gradients reach 1e19 and more)."""
+    g = np.asarray(e.get("g_first", []), np.float64)
+    if g.ndim != 2 or not np.all(np.isfinite(g)):
+        return None
+    m = g.mean(0)
+    n = np.linalg.norm(m)
+    return float(np.sqrt(np.mean(np.sum((g - m) ** 2, 1))) / n) if n > 0 else None
+
+
+def med_norm(e) -> float | None:
+    g = np.asarray(e.get("g_first", []), np.float64)
+    return float(np.median(np.linalg.norm(g, axis=1))) if g.ndim == 2 else None
+
+
 def table(res: dict) -> str:
     s = res.get("settings", {})
     lines = [f"### {res.get('device', '?')}, jax {res.get('jax', '?')} "
@@ -33,12 +51,12 @@ def table(res: dict) -> str:
              f"seeds {s.get('seeds')}, K {s.get('K')} rollouts per estimate, {s.get('steps')} Adam steps "
              f"(lr {s.get('lr')}) or CMA generations, sigma {s.get('sigma')} (z), reference: "
              f"{s.get('ref_pairs')} antithetic pairs", "",
-             "| cell | n | estimator | cos vs ref (± sd) | rel. spread | non-finite | gain (± sd) | "
+             "| cell | n | estimator | cos vs ref (± sd) | rel. spread | median ‖g‖ | non-finite | gain (± sd) | "
              "rollouts | sim s | wall s | gain / sim s | gain / wall s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in res["cells"]:
         if "error" in c:
-            lines.append(f"| {c['name']} | | *failed: {c['error'][:80]}* | | | | | | | | | |")
+            lines.append(f"| {c['name']} | | *failed: {c['error'][:80]}* | | | | | | | | | | |")
             continue
         first = True
         for name in ORDER:
@@ -52,7 +70,7 @@ def table(res: dict) -> str:
             cos = f"{f(e['cos_mean'])} ± {f(e['cos_std'])}" if "cos_mean" in e else "–"
             nonf = f"{e['nonfinite_first']}/{c['seeds']}" if "nonfinite_first" in e else "–"
             lines.append(
-                f"| {cell} | {n} | {name} | {cos} | {f(e.get('rel_std'), 2)} | {nonf} | "
+                f"| {cell} | {n} | {name} | {cos} | {f(rel_spread(e), 2)} | {f(med_norm(e), 2)} | {nonf} | "
                 f"{f(e['gain_mean'], 4)} ± {f(e['gain_std'], 4)} | {e['rollouts_per_seed']} | "
                 f"{f(e['sim_s_per_seed'], 1)} | {f(e['wall_s_all_seeds'] / c['seeds'], 2)} | "
                 f"{f(e['gain_per_sim_s'], 4)} | {f(e['gain_per_wall_s'], 4)} |")
