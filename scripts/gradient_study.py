@@ -125,8 +125,8 @@ def all_cells() -> list[Cell]:
 def smoke_cells() -> list[Cell]:
     """Two tiny cells that between them take every code path (the loss of a freq/amp fit,
     the walking objective, soft contact, truncation, a longer exact horizon)."""
-    return [Cell("single_joint@0.2s", "single_joint", 0.2, loss="freq_amp"),
-            Cell("human_walk@0.2s+soft+ms->0.3s", "human_walk", 0.2, HUMAN, exact_horizon=0.3,
+    return [Cell("single_joint@0.5s", "single_joint", 0.5, loss="freq_amp"),
+            Cell("human_walk@1s+soft+ms->1.5s", "human_walk", 1.0, HUMAN, exact_horizon=1.5,
                  soft=True, ms=True)]
 
 
@@ -601,7 +601,7 @@ def main(argv=None):
     ap.add_argument("--smoke", action="store_true", help="tiny cells and budgets (CI / CPU check of the GPU script)")
     a = ap.parse_args(argv)
     if a.smoke:
-        a.seeds, a.K, a.steps, a.ref_pairs, a.seg_s = 2, 2, 1, 4, 0.1
+        a.K, a.steps, a.ref_pairs = 2, 1, 4      # seeds and segment as given: programs shared with a study
     cells = smoke_cells() if a.smoke else all_cells()
     if a.cells:
         want = a.cells.split(",")

@@ -120,10 +120,17 @@ def refine(score_fn: Callable, theta0, spec: ParamSpec, *, steps: int = 100, lr:
 #: ``duration_s`` differentiated horizon [s] (capped at the config's duration), ``n_perturb`` /
 #: ``perturb_scale`` Gaussian smoothing (perturbations per step, scale in z units).
 REFINE_DEFAULTS: dict[str, dict] = {
-    "held": {"steps": 20, "lr": 0.02, "duration_s": 2.0, "n_perturb": 0, "perturb_scale": 0.0},
-    "harness": {"steps": 0, "lr": 0.02, "duration_s": 1.0, "n_perturb": 4, "perturb_scale": 0.05},
-    "contact": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 4, "perturb_scale": 0.05},
+    # single_joint@1s: reverse-mode gradients turn between points 1e-3 apart (cosine with the
+    # smoothed reference 0.03 +- 0.42), smoothing blows them up; no estimator's Adam steps
+    # improved the loss: off, and a short horizon if switched on
+    "held": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 0, "perturb_scale": 0.0},
+    # not measured on the CPU (openloop/joint6 cells are in the GPU set): as "contact"
+    "harness": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 0, "perturb_scale": 0.0},
+    # human_walk@0.5s: plain reverse mode is the best-aligned estimator (cosine 0.43 +- 0.03)
+    # and smoothing lowers it, but one Adam step still did not raise the exact fitness: off
+    "contact": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 0, "perturb_scale": 0.0},
 }
+DEFAULT_PERTURB_SCALE = 0.05   # z units, when refine_perturb > 0 and no scale is given
 #: Config sentinels meaning "the class default": optimizer.refine_steps / refine_perturb = -1,
 #: refine_lr / refine_duration_s / refine_perturb_scale = 0.
 AUTO = {"steps": -1, "lr": 0.0, "duration_s": 0.0, "n_perturb": -1, "perturb_scale": 0.0}
@@ -157,7 +164,7 @@ def refine_settings(cfg: dict) -> dict:
         out[k] = REFINE_DEFAULTS[cls][k] if v == AUTO[k] else v
     out["duration_s"] = min(float(out["duration_s"]), float(cfg.duration_s))
     if out["n_perturb"] > 0 and out["perturb_scale"] <= 0:
-        out["perturb_scale"] = REFINE_DEFAULTS["contact"]["perturb_scale"]
+        out["perturb_scale"] = DEFAULT_PERTURB_SCALE
     out["clip"] = o.refine_clip
     return out
 
