@@ -44,6 +44,18 @@ def med_norm(e) -> float | None:
     return float(np.median(np.linalg.norm(g, axis=1))) if g.ndim == 2 else None
 
 
+def finite_gain(e) -> str:
+    """Gain over the seeds whose first gradient was finite (a non-finite gradient is replaced
+    by 0, so Adam does not move and that seed's gain is exactly 0): "mean ± sd (n)"."""
+    if not e.get("nonfinite_first"):
+        return "same"
+    cos = np.asarray(e["cos"], np.float64)
+    g = np.asarray(e["gain"], np.float64)[np.isfinite(cos)]
+    if len(g) == 0:
+        return "–"
+    return f"{f(float(g.mean()), 4)} ± {f(float(g.std(ddof=1)) if len(g) > 1 else 0.0, 4)} (n={len(g)})"
+
+
 def table(res: dict) -> str:
     s = res.get("settings", {})
     lines = [f"### {res.get('device', '?')}, jax {res.get('jax', '?')} "
@@ -51,12 +63,12 @@ def table(res: dict) -> str:
              f"seeds {s.get('seeds')}, K {s.get('K')} rollouts per estimate, {s.get('steps')} Adam steps "
              f"(lr {s.get('lr')}) or CMA generations, sigma {s.get('sigma')} (z), reference: "
              f"{s.get('ref_pairs')} antithetic pairs", "",
-             "| cell | n | estimator | cos vs ref (± sd) | rel. spread | median ‖g‖ | non-finite | gain (± sd) | "
+             "| cell | n | estimator | cos vs ref (± sd) | rel. spread | median ‖g‖ | non-finite | gain (± sd) | gain, finite seeds | "
              "rollouts | sim s | wall s | gain / sim s | gain / wall s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in res["cells"]:
         if "error" in c:
-            lines.append(f"| {c['name']} | | *failed: {c['error'][:80]}* | | | | | | | | | | |")
+            lines.append(f"| {c['name']} | | *failed: {c['error'][:80]}* | | | | | | | | | | | |")
             continue
         first = True
         for name in ORDER:
@@ -71,7 +83,7 @@ def table(res: dict) -> str:
             nonf = f"{e['nonfinite_first']}/{c['seeds']}" if "nonfinite_first" in e else "–"
             lines.append(
                 f"| {cell} | {n} | {name} | {cos} | {f(rel_spread(e), 2)} | {f(med_norm(e), 2)} | {nonf} | "
-                f"{f(e['gain_mean'], 4)} ± {f(e['gain_std'], 4)} | {e['rollouts_per_seed']} | "
+                f"{f(e['gain_mean'], 4)} ± {f(e['gain_std'], 4)} | {finite_gain(e)} | {e['rollouts_per_seed']} | "
                 f"{f(e['sim_s_per_seed'], 1)} | {f(e['wall_s_all_seeds'] / c['seeds'], 2)} | "
                 f"{f(e['gain_per_sim_s'], 4)} | {f(e['gain_per_wall_s'], 4)} |")
     return "\n".join(lines) + "\n"
