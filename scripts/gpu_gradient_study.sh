@@ -27,5 +27,5 @@ else
 fi
 export GRADIENT_STUDY_CACHE=${GRADIENT_STUDY_CACHE:-/tmp/gradient_study_cache}
 timeout -s INT -k 30 "$secs" python3 scripts/gradient_study.py "${args[@]}" 2>&1 \
-  | grep -v -i warp | tee "$out/gpu.log" | grep -E "^\[gradient_study\]|FAILED|cos|gain" | tail -n 60
+  | grep --line-buffered -v -i warp | tee "$out/gpu.log" | grep -E "^\[gradient_study\]|FAILED|cos|gain" | tail -n 60
 python3 scripts/gradient_table.py "$out/gpu.json" > "$out/gpu_table.md" && tail -n +1 "$out/gpu_table.md" | head -n 80
