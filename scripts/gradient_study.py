@@ -168,7 +168,7 @@ def score_fn(ex, cell: Cell, target):
 
     def f(traj, failed):
         if cell.loss == "freq_amp":
-            ls = freq_amp(traj, target, dt, min(0.5, ex.cfg["duration_s"] / 4))
+            ls = freq_amp(traj, target, dt, min(0.5, ex.cfg.duration_s / 4))
             ls = le = jnp.where(failed, jnp.nan, ls)
         else:
             res = sim.RolloutResult(traj, {}, _FailedOnly(failed), None)

@@ -38,7 +38,7 @@ def test_refine_settings_auto_and_explicit():
     rs = refine_settings(load_config("single_joint"))
     assert rs["steps"] == REFINE_DEFAULTS["held"]["steps"]
     cfg = load_config("default")
-    assert cfg["optimizer"]["refine_steps"] == AUTO["steps"]             # the embedded default is "auto"
+    assert cfg.optimizer.refine_steps == AUTO["steps"]             # the embedded default is "auto"
 
 
 def test_random_sign_baseline_counts_and_gain():
