@@ -124,7 +124,8 @@ REFINE_DEFAULTS: dict[str, dict] = {
     # smoothed reference 0.03 +- 0.42), smoothing blows them up; no estimator's Adam steps
     # improved the loss: off, and a short horizon if switched on
     "held": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 0, "perturb_scale": 0.0},
-    # not measured on the CPU (openloop/joint6 cells are in the GPU set): as "contact"
+    # openloop@2s / joint6@2s in the harness: gradients as good as random (cosine 0.006 +- 0.14,
+    # 0.06 +- 0.33), no Adam step beat the random direction; CMA-ES gained most: off
     "harness": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 0, "perturb_scale": 0.0},
     # human_walk@0.5s: plain reverse mode is the best-aligned estimator (cosine 0.43 +- 0.03)
     # and smoothing lowers it, but one Adam step still did not raise the exact fitness: off
