@@ -32,6 +32,8 @@ _LAZY = {
     "scenario.config": ("Config", "load_config"),
     "body.model": ("GaitModel", "HarnessConfig", "apply_harness", "load_model", "muscle_power", "sensors"),
     "body.sim": ("Metrics", "RolloutResult", "SimConfig", "rollout", "rollout_batch"),
+    "body.muscle": ("MUSCLE_MODELS", "MuscleParams", "make_muscle_model"),
+    "body.metabolics": ("bhargava2004",),
     "spinal.openloop": ("OpenLoopController",),
     "spinal.network": ("make_controller",),
     "spinal.reflex": ("ReflexController",),

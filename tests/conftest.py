@@ -29,10 +29,10 @@ def gait2d():
 # ``-n 2 --dist loadfile`` each worker takes the next file in collection order, so starting
 # the long ones first leaves no long file for the end, when the other worker sits idle.
 HEAVY_FIRST = ("test_notebooks.py", "test_refine_defaults.py", "test_architectures_in_rollout.py",
-               "test_sim.py", "test_cli.py", "test_shipped_params.py",
+               "test_sim.py", "test_cli.py", "test_shipped_params.py", "test_muscle_rollout.py",
                "test_controller.py", "test_bench_stages.py", "test_robust.py", "test_fidelity.py",
                "test_model.py", "test_sensitivity_cli.py", "test_bench_c.py", "test_bench.py",
-               "test_shipped_balance.py", "test_network.py", "test_shipped_gait.py")
+               "test_shipped_balance.py", "test_network.py", "test_shipped_gait.py", "test_muscle_opensim.py")
 
 
 def pytest_collection_modifyitems(items):

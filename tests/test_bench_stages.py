@@ -15,6 +15,7 @@ def prof():
 
 
 @pytest.mark.slow
+@pytest.mark.full_check          # 113 s of compiles on 2 cores: out of CI's 20-minute budget
 def test_every_stage_timed(prof):
     names = [r["name"] for r in prof["rows"] if r["kind"] == "stage"]
     assert names == list(bench_stages.STAGES)

@@ -11,7 +11,7 @@ DT, T = 0.01, 400
 RANGE = np.array([[-0.698, 2.094], [-2.094, -0.0873], [-1.047, 1.047]] * 2, np.float32)
 
 
-def traj(knee=-0.3, ankle=0.0, act=0.2, grf=(0.6, 0.5), trunk=0.0, fall_at=None):
+def traj(knee=-0.3, ankle=0.0, act=0.2, grf=(0.6, 0.5), trunk=0.0, fall_at=None, power=300.0):
     t = DT * (1 + np.arange(T))
     ja = np.zeros((T, 6))
     ja[:, [1, 4]] = knee
@@ -23,7 +23,7 @@ def traj(knee=-0.3, ankle=0.0, act=0.2, grf=(0.6, 0.5), trunk=0.0, fall_at=None)
                       activation=np.full((T, 18), act), grf_heel=heel, grf_toe=z,
                       pelvis_pos=np.stack([1.2 * t, 0.9 + 0 * t], -1), pelvis_vel=z,
                       trunk_angle=trunk + 0 * t, muscle_force=np.zeros((T, 18)),
-                      muscle_power=np.zeros((T, 18)), alive=alive)
+                      muscle_power=np.zeros((T, 18)), alive=alive, metabolic_energy=power * t)
 
 
 def stack(ts):
@@ -83,3 +83,15 @@ def test_foot_load_target_without_harness():
     _, t = O.evaluate(b, {"foot_load": 1.0}, dt=DT, xcorr_kw=dict(skip_s=0.0), target_foot_load=1.0)
     np.testing.assert_allclose(t["foot_load"], [0.0, -0.2], atol=1e-5)
 
+
+
+def test_cost_of_transport_is_energy_per_mass_and_distance():
+    """300 W at 1.2 m/s for a 74.53-kg body: 300 / (74.53 * 1.2) = 3.354 J/kg/m; a body that
+    stands still pays per 0.1 m; the term is the negative CoT (higher is better)."""
+    b = stack([traj(power=300.0), traj(power=600.0)])
+    cot = C.cost_of_transport(b, 2.0, DT, 74.53)
+    np.testing.assert_allclose(-np.asarray(cot), [300 / (74.53 * 1.2), 600 / (74.53 * 1.2)], rtol=2e-3)
+    still = traj()._replace(pelvis_pos=np.stack([0 * DT * np.arange(400), 0.9 + 0 * np.arange(400)], -1))
+    s = stack([still, still])
+    e = float(s.metabolic_energy[0, -1] - s.metabolic_energy[0, int(round(2.0 / DT)) - 1])
+    np.testing.assert_allclose(-np.asarray(C.cost_of_transport(s, 2.0, DT, 74.53)), e / (74.53 * 0.1), rtol=1e-5)

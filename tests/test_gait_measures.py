@@ -182,7 +182,7 @@ def test_leg_length_matches_model():
 def test_figures_written(batch, tmp_path):
     from mjxgait.output import plots_gait
     tr, _, out = batch
-    one = tr._replace(**{k: np.asarray(v)[1] for k, v in tr._asdict().items() if k != "t"})
+    one = tr._replace(**{k: np.asarray(v)[1] for k, v in tr._asdict().items() if k != "t" and v is not None})
     figs = plots_gait.gait_figures(one, out["chatter"][0], REF, tmp_path, skip_s=0.5)
     assert set(figs) == {"gait_grf", "gait_diagram"}
     assert all(p.is_file() and p.stat().st_size > 10_000 for p in figs.values())

@@ -8,8 +8,14 @@ NB_DIR = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOKS = sorted(p.name for p in NB_DIR.glob("*.ipynb"))
 
 
+#: CI executes the quickstart; the others (50-140 s each on 2 cores) run under
+#: ``pytest -m full_check`` for CI's 20-minute budget.
+CI_NOTEBOOKS = ("quickstart.ipynb",)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", NOTEBOOKS)
+@pytest.mark.parametrize("name", [n if n in CI_NOTEBOOKS else pytest.param(n, marks=pytest.mark.full_check)
+                                  for n in NOTEBOOKS])
 def test_notebook_executes(name, monkeypatch, tmp_path):
     import nbformat
     from nbclient import NotebookClient

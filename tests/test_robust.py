@@ -31,6 +31,7 @@ def test_robust_config_validation():
 
 
 @pytest.mark.slow
+@pytest.mark.full_check          # 160 s on 2 cores: out of CI's 20-minute budget
 def test_start_scores_perturb_the_start():
     ov = ["duration_s=0.3", "objective.skip_s=0.1"]
     ex = build_experiment(load_config(None, ov + ["objective.robust_starts=3", "objective.robust_speed=0.3"]))

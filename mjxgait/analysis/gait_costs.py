@@ -39,7 +39,8 @@ from jax.typing import ArrayLike
 
 from mjxgait.core.types import JOINT_NAMES, Trajectory
 
-COST_TERMS = ("speed_band", "effort", "grf_excess", "limit", "trunk")
+COST_TERMS = ("speed_band", "effort", "grf_excess", "limit", "trunk", "cot")
+BODY_MASS_KG = 74.53          # gait2d (H0918); the Experiment passes its model's mass
 EVENT_TERMS = ("stance", "hs_corr")
 STANCE_TARGET, DOUBLE_SUPPORT_TARGET = 0.61, 0.22
 #: joints whose limits :func:`limit_engagement` watches (knee extension, ankle both ways)
@@ -70,6 +71,17 @@ def effort(traj: Trajectory, m: jax.Array) -> jax.Array:
     return -masked_mean(jnp.mean(a ** 3, -1), m)
 
 
+def cost_of_transport(traj: Trajectory, skip_s: float, dt: float, body_mass: float = BODY_MASS_KG) -> jax.Array:
+    """(B,) -gross metabolic cost of transport [J/kg/m] from ``skip_s`` to the end (or the
+    fall, where the record freezes): energy (``traj.metabolic_energy``, Bhargava 2004 +
+    basal) / (body mass * forward pelvis distance), the distance floored at 0.1 m so a
+    candidate standing still pays its energy per 0.1 m (SCONE's cost of transport measure)."""
+    k = max(int(round(skip_s / dt)) - 1, 0)
+    e = traj.metabolic_energy
+    d = traj.pelvis_pos[..., -1, 0] - traj.pelvis_pos[..., k, 0]
+    return -(e[..., -1] - e[..., k]) / (body_mass * jnp.maximum(d, 0.1))
+
+
 def grf_excess(traj: Trajectory, m: jax.Array, threshold: float = 1.5) -> jax.Array:
     """(B,) -mean over masked samples of sum over feet relu(vGRF_foot - threshold) [BW]."""
     g = traj.grf_heel + traj.grf_toe                                         # (B, T, 2)
@@ -98,13 +110,17 @@ def trunk_rms(traj: Trajectory, m: jax.Array, target: float = 0.0) -> jax.Array:
 
 def cost_terms(traj: Trajectory, *, speed: ArrayLike, skip_s: float, dt: float,
                joint_range: ArrayLike | None = None, speed_lo: float = 1.1, speed_hi: float = 1.4,
-               grf_threshold: float = 1.5, trunk_target: float = 0.0) -> dict[str, jax.Array]:
+               grf_threshold: float = 1.5, trunk_target: float = 0.0,
+               body_mass: float = BODY_MASS_KG) -> dict[str, jax.Array]:
     """All :data:`COST_TERMS` as a dict of (B,) arrays (``limit`` only with ``joint_range``
-    (6, 2) [rad]); speed (B,) [m/s], skip_s and dt [s]."""
+    (6, 2) [rad]; ``cot`` only with a metabolic record); speed (B,) [m/s], skip_s and dt
+    [s], body_mass [kg]."""
     m = sample_mask(traj, skip_s, dt)
     out = {"speed_band": speed_band(speed, speed_lo, speed_hi), "effort": effort(traj, m),
            "grf_excess": grf_excess(traj, m, grf_threshold),
            "trunk": trunk_rms(traj, m, trunk_target)}
+    if getattr(traj, "metabolic_energy", None) is not None:
+        out["cot"] = cost_of_transport(traj, skip_s, dt, body_mass)
     if joint_range is not None:
         out["limit"] = limit_engagement(traj, m, joint_range)
     return out

@@ -14,7 +14,8 @@ import mujoco
 import numpy as np
 from jax.typing import ArrayLike
 
-from mjxgait.analysis.gait_measures import LEG_LENGTH_M, GaitMeasures, measures_from_trajectory
+from mjxgait.analysis.gait_fidelity import fidelity_measures
+from mjxgait.analysis.gait_measures import G, LEG_LENGTH_M, GaitMeasures, measures_from_trajectory
 from mjxgait.analysis.reference import Reference
 from mjxgait.core.types import Trajectory
 
@@ -43,7 +44,16 @@ BANDS: dict[str, tuple[str, tuple[float | None, float | None]]] = {
     "crms_hip": ("crms_deg.hip", (None, 8.0)),
     "crms_knee": ("crms_deg.knee", (None, 8.0)),
     "crms_ankle": ("crms_deg.ankle", (None, 8.0)),
+    # how human it looks (mjxgait.analysis.gait_fidelity; issue 22's bands)
+    "knee_hs_flexion": ("knee_hs_flexion_deg", (None, 10.0)),
+    "heel_strike_first": ("heel_first_share", (0.9, None)),
+    "ankle_df_stance": ("ankle_df_stance_peak_deg", (5.0, None)),
+    "mean_activation": ("mean_activation", (None, 0.15)),
+    "saturation": ("saturated_share", (None, 0.10)),
+    "cost_of_transport": ("cost_of_transport_j_kg_m", (2.0, 4.5)),
 }
+#: The bands of the first gait acceptance (19 + no_fall = the "20 bands" of earlier runs).
+CORE_BANDS = tuple(list(BANDS)[:19])
 
 
 def leg_length_m(mj_model: mujoco.MjModel) -> float:
@@ -108,8 +118,13 @@ def gait_dict(m: GaitMeasures, *, fell: bool | None = None) -> dict[str, Any]:
     return d
 
 
+_ABSENT = object()
+
+
 def _get(d: dict, key: str) -> Any:
     for part in key.split("."):
+        if not isinstance(d, dict) or part not in d:
+            return _ABSENT
         d = d[part]
     return d
 
@@ -117,10 +132,14 @@ def _get(d: dict, key: str) -> Any:
 def acceptance(measures: dict[str, Any]) -> dict[str, Any]:
     """Check a :func:`gait_dict` against :data:`BANDS` -> {item: {value, band, pass}} plus
     ``no_fall`` (if ``fell`` is known) and ``all_pass``. A per-foot list passes only if
-    every entry is inside the band; a missing value (None) fails."""
+    every entry is inside the band; a missing value (None) fails. A band whose measure the
+    dict does not hold at all (a :func:`gait_dict` without the fidelity measures of
+    :func:`summarise_gait`) is left out."""
     out = {}
     for name, (key, (lo, hi)) in BANDS.items():
         v = _get(measures, key)
+        if v is _ABSENT:
+            continue
         vals = v if isinstance(v, list) else [v]
         ok = bool(vals) and all(x is not None and (lo is None or x >= lo) and (hi is None or x <= hi)
                                 for x in vals)
@@ -133,13 +152,18 @@ def acceptance(measures: dict[str, Any]) -> dict[str, Any]:
 
 def summarise_gait(traj: Trajectory, ref: Reference | ArrayLike | None = None, *, skip_s: float = 0.0,
                    dt: float | None = None, leg_length: float = LEG_LENGTH_M, index: int = 0,
-                   with_measures: bool = False,
+                   with_measures: bool = False, body_mass: float = 731.15 / G,
                    **kw: Any) -> dict[str, Any] | tuple[dict[str, Any], GaitMeasures]:
     """Batched ``Trajectory`` -> ``gait`` dict of candidate ``index`` with ``acceptance``
-    (and that candidate's numpy ``GaitMeasures`` too if ``with_measures``)."""
+    (and that candidate's numpy ``GaitMeasures`` too if ``with_measures``). ``body_mass``
+    [kg] (default gait2d's 74.53) normalises the metabolic measures."""
     m = measures_from_trajectory(traj, ref, dt=dt, skip_s=skip_s, leg_length=leg_length, **kw)
     one = GaitMeasures(*(np.asarray(v)[index] for v in m))
     alive = np.asarray(traj.alive)
     d = gait_dict(one, fell=not bool(np.all(alive.reshape(-1, alive.shape[-1])[index])))
+    lead = np.asarray(traj.t).ndim - 1                      # batch axes in front of time
+    tr1 = type(traj)(*(None if v is None else np.asarray(v).reshape(-1, *np.asarray(v).shape[lead:])[index]
+                       for v in traj))
+    d.update(fidelity_measures(tr1, one.hs, one.to, skip_s=skip_s, body_mass=body_mass))
     d["acceptance"] = acceptance(d)
     return (d, one) if with_measures else d

@@ -27,9 +27,10 @@ grf_rmse       -RMS error [BW] of the vertical GRF (heel + toe, both feet) again
 foot_load      -|mean total vertical GRF [BW] over alive samples after skip_s - target|:
                target 0.8 with the default harness (it carries ~20 % of body weight at
                the standing pose), 1.0 without (``target_foot_load``; our addition)
-speed_band, effort, grf_excess, limit, trunk
+speed_band, effort, grf_excess, limit, trunk, cot
                physiological costs of :mod:`mjxgait.analysis.gait_costs` (after SCONE's gait
-               measures; ``limit`` needs ``joint_range``)
+               measures; ``limit`` needs ``joint_range``; ``cot`` = -gross metabolic cost
+               of transport [J/kg/m], Bhargava 2004, :mod:`mjxgait.body.metabolics`)
 ============== ====================================================================
 
 Weights are a dict ``{term: weight}``, e.g. ``{"xcorr": 1.0, "distance": 0.1,

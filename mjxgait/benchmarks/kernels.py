@@ -50,6 +50,44 @@ def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
             "peak_bytes": peak_bytes()}
 
 
+def bench_against(ex_a, ex_b, batch: int, reps: int = 3) -> dict:
+    """The same batch under two experiments (``ex_b``: ``ex_a`` with other settings, e.g.
+    compliant muscles), compiled first and then timed alternately rep by rep so that a
+    machine whose speed drifts (a shared CPU) slows both alike: median walls, sim-s/s and
+    the ratio b / a of the simulated seconds per wall second."""
+    import jax
+    import jax.numpy as jnp
+    th = jnp.asarray(thetas(ex_a, batch))
+
+    def make(ex):
+        def run(t):
+            r = ex.rollout(t)
+            rec = sum(jnp.sum(x.astype(jnp.float32).reshape(x.shape[0], -1), -1)
+                      for x in jax.tree_util.tree_leaves((r.traj, r.aux, r.qpos)))
+            return r.metrics.distance_m, rec
+        return jax.jit(run)
+
+    import time
+    fs = [make(ex_a), make(ex_b)]
+    compile_s, walls = [], [[], []]
+    for f in fs:
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(th))
+        compile_s.append(time.perf_counter() - t0)
+    for r in range(reps):
+        for i, f in enumerate(fs):
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(th + 1e-6 * (r + 1)))
+            walls[i].append(time.perf_counter() - t0)
+    out = {"batch": batch, "reps": reps}
+    for key, ex, w, c in zip(("a", "b"), (ex_a, ex_b), walls, compile_s):
+        t = float(np.median(w))
+        out[key] = {"wall_s": t, "compile_s": c, "sim_s_per_s": batch * ex.sim_cfg.duration_s / t,
+                    "walls_s": [float(x) for x in w]}
+    out["ratio_b_over_a"] = out["b"]["sim_s_per_s"] / out["a"]["sim_s_per_s"]
+    return out
+
+
 def bench_parts(ex, batch: int, reps: int = 2) -> list[dict]:
     """Where the time goes: the same number of physics steps for ``batch`` candidates with
     (a) ``mjx.step`` alone at constant excitation, (b) + the harness force, (c) + sensors

@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 from mjxgait.core._mjx import mjx
 
+from mjxgait.body import muscle as msl
 from mjxgait.core.resources import models_dir
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES, Sensors
 
@@ -66,6 +67,15 @@ class GaitModel:
       stand_qpos:          (nq,) keyframe "stand".
       pelvis_body:         pelvis body id; pelvis_ipos: (3,) pelvis COM in its frame [m].
       foot_geoms:          (4,) contact sphere geom ids heel_r, toe_r, heel_l, toe_l.
+      vmax:                (18,) max shortening velocity [lopt/s] (MuJoCo muscle ``vmax``).
+      muscle_model:        the :mod:`mjxgait.body.muscle` model of the ``compliant`` muscles.
+      compliant:           (k,) indices (MUSCLE_NAMES order) of the muscles whose force comes
+                           from ``muscle_model`` (k = 0: all are MuJoCo's rigid muscles).
+      compliant_force_ids: (k,) force actuators on their tendons (ctrl = -tension [N]).
+      compliant_tendon_ids: (k,) their tendon ids (length, Jacobian).
+      muscle_force_ids:    (18,) the actuator whose ``actuator_force`` is each muscle's
+                           (negative) tension: the muscle itself, or its force actuator.
+      muscle_params:       :class:`mjxgait.body.muscle.MuscleParams` of the k compliant muscles.
     """
 
     name: str
@@ -90,6 +100,13 @@ class GaitModel:
     pelvis_body: int
     pelvis_ipos: np.ndarray
     foot_geoms: np.ndarray
+    vmax: np.ndarray
+    muscle_model: object
+    compliant: np.ndarray
+    compliant_force_ids: np.ndarray
+    compliant_tendon_ids: np.ndarray
+    muscle_force_ids: np.ndarray
+    muscle_params: msl.MuscleParams
 
     def standing_qpos(self) -> np.ndarray:
         """(nq,) qpos of the "stand" keyframe (feet flat on the floor, 1 mm penetration)."""
@@ -172,16 +189,61 @@ def _ids(m, objtype, names) -> np.ndarray:
     return np.asarray(out, np.int32)
 
 
+def compliant_names(names) -> tuple[str, ...]:
+    """Full muscle names (``soleus_r``) of ``names``, each a full name or a base name
+    (``soleus`` = both legs); ``("all",)`` = every muscle. Raises ValueError for others."""
+    out = []
+    for n in names:
+        hits = list(MUSCLE_NAMES) if n == "all" else [m for m in MUSCLE_NAMES if m == n or m.rsplit("_", 1)[0] == n]
+        if not hits:
+            bases = sorted({m.rsplit("_", 1)[0] for m in MUSCLE_NAMES})
+            raise ValueError(f"unknown muscle {n!r}; known: 'all', {bases} or a name with _r/_l")
+        out += [h for h in hits if h not in out]
+    return tuple(m for m in MUSCLE_NAMES if m in out)
+
+
+def _with_force_actuators(path: Path, names: tuple[str, ...]) -> mujoco.MjModel:
+    """The model at ``path`` with the muscles ``names`` made force-free (gain 0, no passive
+    bias; MuJoCo still integrates their activation, Eq. 3.1) and one force actuator
+    ``<name>_force`` (ctrl = tendon force, unlimited) per muscle on the same tendon."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    by_name = {a.name: a for a in spec.actuators}
+    for n in names:
+        a = by_name[n]
+        a.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        a.gainprm = [0.0] * len(a.gainprm)
+        a.biastype = mujoco.mjtBias.mjBIAS_NONE
+        a.biasprm = [0.0] * len(a.biasprm)
+        f = spec.add_actuator()
+        f.name, f.target = f"{n}_force", a.target
+        f.trntype = mujoco.mjtTrn.mjTRN_TENDON
+        f.gaintype, f.biastype = mujoco.mjtGain.mjGAIN_FIXED, mujoco.mjtBias.mjBIAS_NONE
+        f.gainprm = [1.0] + [0.0] * (len(f.gainprm) - 1)
+        f.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    return spec.compile()
+
+
 def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = None,
                iterations: int | None = None, ls_iterations: int | None = None,
-               integrator: str | None = None) -> GaitModel:
+               integrator: str | None = None, muscle_model: str = "rigid",
+               compliant: tuple[str, ...] = (), tendon_strain: float = 0.049,
+               fiber_damping: float = 0.01, slope_deg: float = 0.0) -> GaitModel:
     """Load a model by name (``models/<name>.xml``) or path; override solver options.
 
     ``integrator``: "Euler" (default in gait2d, the MJX-correct choice for muscles) or
-    "RK4"/"implicitfast". Raises FileNotFoundError for a missing file.
+    "RK4"/"implicitfast". ``muscle_model``: "rigid" (MuJoCo's muscles) or a registered
+    :mod:`mjxgait.body.muscle` model for the muscles ``compliant`` (names as in
+    :func:`compliant_names`; empty = all), with the tendon strain at F_max and the fibre
+    damping [-] given. ``slope_deg``: a ground slope (> 0 uphill) made by tilting gravity
+    in the sagittal plane, g = 9.81 (-sin s, 0, -cos s): for the planar model on its flat
+    floor this is walking up (or down) an incline, the floor's frame being the slope's.
+    Raises FileNotFoundError for a missing file.
     """
     path = _resolve(name_or_path)
-    m = mujoco.MjModel.from_xml_path(str(path))
+    model = msl.make_muscle_model(muscle_model)
+    names = compliant_names(compliant or ("all",)) if model.external else ()
+    m0 = mujoco.MjModel.from_xml_path(str(path))     # muscle constants come from the file
+    m = _with_force_actuators(path, names) if names else m0
     if timestep:
         m.opt.timestep = float(timestep)
     if iterations:
@@ -190,13 +252,17 @@ def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = 
         m.opt.ls_iterations = int(ls_iterations)
     if integrator:
         m.opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{integrator.upper()}")
+    if slope_deg:
+        g = float(np.linalg.norm(m.opt.gravity))
+        s = np.deg2rad(slope_deg)
+        m.opt.gravity[:] = (-g * np.sin(s), 0.0, -g * np.cos(s))
     O = mujoco.mjtObj
     act = _ids(m, O.mjOBJ_ACTUATOR, MUSCLE_NAMES)
     jnt = _ids(m, O.mjOBJ_JOINT, JOINT_NAMES)
     pel = _ids(m, O.mjOBJ_JOINT, ("pelvis_tx", "pelvis_tz", "pelvis_tilt"))
     sens = {n: _ids(m, O.mjOBJ_SENSOR, (f"{n}_r", f"{n}_l")) for n in ("heel", "toe")}
-    lr = m.actuator_lengthrange[act]
-    rng = m.actuator_gainprm[act, :2]
+    lr = m0.actuator_lengthrange[act]
+    rng = m0.actuator_gainprm[act, :2]
     lopt = (lr[:, 1] - lr[:, 0]) / (rng[:, 1] - rng[:, 0])
     lslack = lr[:, 0] - lopt * rng[:, 0]
 
@@ -208,10 +274,17 @@ def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = 
         return np.asarray(m.numeric_data[a:a + m.numeric_size[i]])[act]
 
     pen = numeric("muscle_pennation", np.zeros(len(act)))
-    fmax = numeric("muscle_fmax", m.actuator_gainprm[act, 2] / np.cos(pen))
+    fmax = numeric("muscle_fmax", m0.actuator_gainprm[act, 2] / np.cos(pen))
     key = mujoco.mj_name2id(m, O.mjOBJ_KEY, "stand")
     stand = m.key_qpos[key].copy() if key >= 0 else m.qpos0.copy()
     pelvis = mujoco.mj_name2id(m, O.mjOBJ_BODY, "pelvis")
+    vmax = m0.actuator_gainprm[act, 6].astype(np.float32)
+    comp = np.asarray([MUSCLE_NAMES.index(n) for n in names], np.int32)
+    force_ids = _ids(m, O.mjOBJ_ACTUATOR, [f"{n}_force" for n in names]) if names else np.zeros(0, np.int32)
+    force_of = act.copy()
+    force_of[comp] = force_ids
+    mp = msl.MuscleParams(*(np.asarray(x, np.float32)[comp] for x in (
+        fmax, lopt, lslack, pen, vmax, np.full(len(act), tendon_strain), np.full(len(act), fiber_damping))))
     return GaitModel(
         name=path.stem, path=path, mj_model=m, mjx_model=mjx.put_model(m, impl="jax"),
         timestep=float(m.opt.timestep), muscle_actuator_ids=act,
@@ -224,7 +297,10 @@ def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = 
         fmax=np.asarray(fmax, np.float32), pennation=np.asarray(pen, np.float32),
         body_weight=body_weight(m), stand_qpos=stand,
         pelvis_body=int(pelvis), pelvis_ipos=m.body_ipos[pelvis].astype(np.float32),
-        foot_geoms=_ids(m, O.mjOBJ_GEOM, ("heel_r", "toe_r", "heel_l", "toe_l")))
+        foot_geoms=_ids(m, O.mjOBJ_GEOM, ("heel_r", "toe_r", "heel_l", "toe_l")),
+        vmax=vmax, muscle_model=model, compliant=comp, compliant_force_ids=force_ids,
+        compliant_tendon_ids=m.actuator_trnid[act[comp], 0].astype(np.int32),
+        muscle_force_ids=force_of, muscle_params=mp)
 
 
 # --- readouts -----------------------------------------------------------------------------
@@ -235,18 +311,26 @@ def _actuator_velocity(data) -> jax.Array:
         else data.actuator_velocity
 
 
-def sensors(gm: GaitModel, data: mjx.Data) -> Sensors:
+def sensors(gm: GaitModel, data: mjx.Data, fiber: msl.MuscleOut | None = None) -> Sensors:
     """Afferent signals of one candidate (thesis §3.4.2), units as in :class:`Sensors`:
-    fibre length (l - lslack)/lopt [lopt], lengthening velocity [lopt/s], tension / Fmax,
-    vertical heel/toe touch forces / body weight, trunk lean = -pelvis tilt [rad] (torso
-    welded to the pelvis), joint angles [rad] and velocities [rad/s], pelvis origin [m]."""
+    fibre length [lopt], lengthening velocity [lopt/s], tension / Fmax, vertical heel/toe
+    touch forces / body weight, trunk lean = -pelvis tilt [rad] (torso welded to the
+    pelvis), joint angles [rad] and velocities [rad/s], pelvis origin [m]. Rigid muscles:
+    fibre length (l_MT - lslack)/lopt and the MTU velocity; the compliant ones (``fiber``,
+    their :class:`~mjxgait.body.muscle.MuscleOut`): the fibre's own length and velocity."""
     a = gm.muscle_actuator_ids
     lopt = jnp.asarray(gm.lopt)
     pq, pv = gm.pelvis_qpos, gm.pelvis_qvel
+    length = (data.actuator_length[a] - gm.lslack) / lopt
+    velocity = _actuator_velocity(data)[a] / lopt
+    if fiber is not None and len(gm.compliant):
+        c = gm.compliant
+        length = length.at[c].set(fiber.fiber_length)
+        velocity = velocity.at[c].set(fiber.fiber_velocity / lopt[c])
     return Sensors(
-        muscle_length=(data.actuator_length[a] - gm.lslack) / lopt,
-        muscle_velocity=_actuator_velocity(data)[a] / lopt,
-        muscle_force=jnp.maximum(-data.actuator_force[a], 0.0) / gm.fmax,
+        muscle_length=length,
+        muscle_velocity=velocity,
+        muscle_force=jnp.maximum(-data.actuator_force[gm.muscle_force_ids], 0.0) / gm.fmax,
         grf_heel=data.sensordata[gm.heel_touch_adr] / gm.body_weight,
         grf_toe=data.sensordata[gm.toe_touch_adr] / gm.body_weight,
         trunk_angle=-data.qpos[pq[2]],
@@ -259,11 +343,47 @@ def sensors(gm: GaitModel, data: mjx.Data) -> Sensors:
 
 
 def muscle_power(gm: GaitModel, data: mjx.Data) -> jax.Array:
-    """(18,) mechanical power of each muscle [W] = tension * shortening speed
+    """(18,) mechanical power of each muscle-tendon unit [W] = tension * shortening speed
     (MuJoCo: actuator_force <= 0 is the pull, actuator_velocity > 0 lengthening, so
     P = actuator_force * actuator_velocity; > 0 while doing positive work)."""
+    return data.actuator_force[gm.muscle_force_ids] * _actuator_velocity(data)[gm.muscle_actuator_ids]
+
+
+def compliant_mtu(gm: GaitModel, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
+    """(k,) MTU length [m] and lengthening velocity [m/s] of the compliant muscles at the
+    state ``mjx.step`` will integrate from: after a step, ``ten_length`` belongs to the
+    previous positions, so the length is advanced by ``dt * ten_J @ qvel`` (first order)."""
+    t = gm.compliant_tendon_ids
+    v = data._impl.ten_J[t] @ data.qvel
+    return data.ten_length[t] + gm.timestep * v, v
+
+
+def _rigid_passive(gm: GaitModel, lmn):
+    """MuJoCo's muscle passive force (``mju_muscleBias``) [N] at normalised length ``lmn``:
+    half-quadratic from 1 to b = (1 + lmax)/2, linear beyond, fpmax * F at b."""
+    prm = gm.mj_model.actuator_gainprm[gm.muscle_actuator_ids]
+    force, lmax, fpmax = prm[:, 2], prm[:, 5], prm[:, 7]
+    b = 0.5 * (1.0 + lmax)
+    x = (lmn - 1.0) / (b - 1.0)
+    quad = 0.5 * jnp.clip(x, 0.0, 1.0) ** 2
+    return force * fpmax * jnp.where(lmn <= b, quad, 0.5 + (lmn - b) / (b - 1.0))
+
+
+def fiber_state(gm: GaitModel, data: mjx.Data, fiber: msl.MuscleOut | None = None) -> msl.MuscleOut:
+    """:class:`~mjxgait.body.muscle.MuscleOut` of all 18 muscles (MUSCLE_NAMES order), the
+    input of the energy models: rigid muscles from MuJoCo (fibre = MTU minus slack tendon,
+    passive part from MuJoCo's curve, active = tension - passive, ``fl`` not computed:
+    NaN), compliant ones from their own state ``fiber``."""
     a = gm.muscle_actuator_ids
-    return data.actuator_force[a] * _actuator_velocity(data)[a]
+    lmn = (data.actuator_length[a] - gm.lslack) / gm.lopt
+    tension = jnp.maximum(-data.actuator_force[gm.muscle_force_ids], 0.0)
+    passive = _rigid_passive(gm, lmn)
+    out = msl.MuscleOut(tendon_force=tension, fiber_length=lmn, fiber_velocity=_actuator_velocity(data)[a],
+                        active_force=jnp.maximum(tension - passive, 0.0), passive_force=passive,
+                        fl=jnp.full_like(lmn, jnp.nan))
+    if fiber is not None and len(gm.compliant):
+        out = msl.MuscleOut(*(x.at[gm.compliant].set(y) for x, y in zip(out, fiber)))
+    return out
 
 
 # --- supportive harness (thesis §3.1.0.2 Eq. 3.2, §3.3.2.1) ---------------------------

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from mjxgait.body import metabolics as met
 from mjxgait.body import model as mdl
 from mjxgait.core._mjx import mjx
 from mjxgait.core.batching import map_chunked
@@ -42,7 +43,9 @@ class SimConfig:
     model's keyframe) or "walk" (:data:`WALK_POSE`, right heel strike); remat: wrap each
     record-sample scan step in ``jax.checkpoint``, so reverse mode stores only the carry per
     record sample and recomputes its ticks (same values; memory O(n_records) instead of
-    O(physics steps)).
+    O(physics steps)); push: () or (force [N], duration [s], first [s], interval [s]):
+    horizontal pushes on the pelvis, the first backward, then alternating every interval
+    (SCONE's perturbed-gait protocol: 100 N, 0.2 s, from 3 s, every 2 s), :func:`push_force`.
     """
 
     duration_s: float = 3.0
@@ -55,6 +58,7 @@ class SimConfig:
     unroll: int = 1
     init_pose: str = "stand"
     remat: bool = False
+    push: tuple = ()
 
     def __post_init__(self):
         if self.init_pose not in INIT_POSES:
@@ -83,6 +87,7 @@ class Metrics(NamedTuple):
     failed: jax.Array          # bool: the state became non-finite (NaN/inf)
     work_pos_j: jax.Array      # positive muscle work sum(max(0, P)) dt [J] (thesis §4.3.2)
     duration_s: jax.Array      # simulated time
+    metabolic_j: jax.Array     # gross metabolic energy, Bhargava 2004 + basal [J] (body.metabolics)
 
 
 class RolloutResult(NamedTuple):
@@ -102,6 +107,20 @@ class _Carry(NamedTuple):
     work: jax.Array            # positive muscle work [J]
     k: jax.Array               # control ticks done
     x0: jax.Array              # initial pelvis x [m] (distance reference)
+    lm: jax.Array              # (k,) fibre lengths of the compliant muscles [m]
+    mo: Any                    # their MuscleOut at the last physics step
+    energy: jax.Array          # gross metabolic energy so far [J]
+
+
+def push_force(push: tuple, t) -> jax.Array:
+    """Horizontal pelvis force [N] at time ``t`` [s] of the protocol ``push`` = (F, duration,
+    first, interval): -F (backward) during [first, first + duration), +F during the same
+    window one interval later, and so on; 0 between pushes and before the first."""
+    f, dur, t0, dt = push
+    k = jnp.floor((t - t0) / dt)
+    on = (t >= t0) & (t - t0 - k * dt < dur)
+    sign = jnp.where(jnp.mod(k, 2) == 0, -1.0, 1.0)
+    return jnp.where(on, sign * f, 0.0)
 
 
 def _finite(tree) -> jax.Array:
@@ -159,10 +178,26 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
     act_idx = jnp.asarray(gm.muscle_act_adr)
     ctrl_idx = jnp.asarray(gm.muscle_actuator_ids)
     hcfg = cfg.harness
+    mass = jnp.asarray(met.muscle_mass(np.asarray(gm.fmax), np.asarray(gm.lopt)), jnp.float32)
+    basal = met.basal_rate(gm.body_weight / mdl.G)
+    comp = len(gm.compliant) > 0
+    mp = jax.tree_util.tree_map(jnp.asarray, gm.muscle_params) if comp else None
+    comp_act = jnp.asarray(gm.muscle_act_adr[gm.compliant])
+    force_idx = jnp.asarray(gm.compliant_force_ids)
 
-    def physics(_, d):
+    def physics(_, x):
+        d, lm, mo = x
         d = mdl.apply_harness(gm, hcfg, d)
-        return mjx.step(m, d)
+        if cfg.push:                               # pelvis pushes on top of the harness wrench
+            fx = push_force(cfg.push, d.time).astype(d.xfrc_applied.dtype)
+            if not hcfg.enabled:
+                d = d.replace(xfrc_applied=d.xfrc_applied.at[gm.pelvis_body].set(0.0))
+            d = d.replace(xfrc_applied=d.xfrc_applied.at[gm.pelvis_body, 0].add(fx))
+        if comp:                                   # elastic tendons: fibre state, then force
+            lmt, _ = mdl.compliant_mtu(gm, d)
+            lm, mo = gm.muscle_model.step(mp, lm, lmt, d.act[comp_act], gm.timestep)
+            d = d.replace(ctrl=d.ctrl.at[force_idx].set(-jnp.maximum(mo.tendon_force, 0.0)))
+        return mjx.step(m, d), lm, mo
 
     def tick(c: _Carry, _):
         t = (c.k + 1) * cfg.control_dt
@@ -170,17 +205,22 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
         u_ok = jnp.all(jnp.isfinite(u))
         u = jnp.clip(jnp.where(u_ok, u, 0.0), 0.0, 1.0)
         d_new = c.d.replace(ctrl=c.d.ctrl.at[ctrl_idx].set(u))
-        d_new = jax.lax.fori_loop(0, n_sub, physics, d_new, unroll=max(1, min(cfg.unroll, n_sub)))
-        finite = _finite((d_new.qpos, d_new.qvel, d_new.act)) & _finite(cs_new) & u_ok
-        s_new = mdl.sensors(gm, d_new)
+        d_new, lm_new, mo_new = jax.lax.fori_loop(0, n_sub, physics, (d_new, c.lm, c.mo),
+                                                  unroll=max(1, min(cfg.unroll, n_sub)))
+        finite = _finite((d_new.qpos, d_new.qvel, d_new.act, lm_new)) & _finite(cs_new) & u_ok
+        s_new = mdl.sensors(gm, d_new, mo_new if comp else None)
         upright = (s_new.pelvis_pos[1] > cfg.fall_height) & (jnp.abs(s_new.trunk_angle) < cfg.max_trunk_lean)
         step_ok = c.alive & finite                 # frozen from the fall / blow-up on
-        d, s, cs = _select(step_ok, (d_new, s_new, cs_new), (c.d, c.s, c.cs))
+        d, s, cs, lm, mo = _select(step_ok, (d_new, s_new, cs_new, lm_new, mo_new), (c.d, c.s, c.cs, c.lm, c.mo))
         power = jnp.where(step_ok, mdl.muscle_power(gm, d_new), 0.0)
         work = c.work + jnp.sum(jnp.maximum(power, 0.0)) * cfg.control_dt
+        f = mdl.fiber_state(gm, d_new, mo_new if comp else None)
+        rate = jnp.sum(met.bhargava2004(mass, u, d_new.act[act_idx], f.fiber_length, f.fiber_velocity,
+                                        f.active_force, f.passive_force).total) + basal
+        energy = c.energy + jnp.where(step_ok, rate, 0.0) * cfg.control_dt
         now_dead = c.alive & ~(finite & upright)
         return _Carry(d, s, cs, c.alive & finite & upright, c.ok & (finite | ~c.alive),
-                      jnp.where(now_dead, t, c.t_fall), work, c.k + 1, c.x0), (u, aux)
+                      jnp.where(now_dead, t, c.t_fall), work, c.k + 1, c.x0, lm, mo, energy), (u, aux)
 
     def record(c: _Carry, _):
         c, (u, aux) = jax.lax.scan(tick, c, None, length=n_ticks)
@@ -189,7 +229,8 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
             t=c.k * cfg.control_dt, joint_angle=s.joint_angle, excitation=u[-1],
             activation=c.d.act[act_idx], grf_heel=s.grf_heel, grf_toe=s.grf_toe,
             pelvis_pos=s.pelvis_pos, pelvis_vel=s.pelvis_vel, trunk_angle=s.trunk_angle,
-            muscle_force=s.muscle_force, muscle_power=mdl.muscle_power(gm, c.d), alive=c.alive)
+            muscle_force=s.muscle_force, muscle_power=mdl.muscle_power(gm, c.d), alive=c.alive,
+            metabolic_energy=c.energy)
         aux_row = jax.tree_util.tree_map(lambda a: a[-1], aux)
         return c, (row, aux_row, c.d.qpos)
 
@@ -203,8 +244,22 @@ def rollout_start(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.
         raise ValueError(f"controller dt {ctrl.dt} != sim.control_dt {cfg.control_dt}")
     d0 = initial_data(gm, cfg) if data0 is None else data0
     p_ok = jnp.all(jnp.isfinite(p))            # a non-finite parameter fails the candidate
-    return _Carry(d0, mdl.sensors(gm, d0), ctrl.init(p), p_ok, p_ok, jnp.float32(cfg.duration_s),
-                  jnp.float32(0.0), jnp.int32(0), d0.qpos[gm.pelvis_qpos[0]])
+    lm, mo = initial_fibers(gm, d0)
+    return _Carry(d0, mdl.sensors(gm, d0, mo), ctrl.init(p), p_ok, p_ok, jnp.float32(cfg.duration_s),
+                  jnp.float32(0.0), jnp.int32(0), d0.qpos[gm.pelvis_qpos[0]], lm, mo, jnp.float32(0.0))
+
+
+def initial_fibers(gm: "mdl.GaitModel", d0: mjx.Data):
+    """(k,) fibre lengths [m] and MuscleOut of the compliant muscles in static equilibrium
+    at ``d0`` (its MTU lengths and activations); (0,) arrays without compliant muscles."""
+    if not len(gm.compliant):
+        z = jnp.zeros(0, jnp.float32)
+        return z, None
+    mp = jax.tree_util.tree_map(jnp.asarray, gm.muscle_params)
+    lmt = d0.ten_length[gm.compliant_tendon_ids]
+    a = d0.act[gm.muscle_act_adr[gm.compliant]]
+    lm = gm.muscle_model.init(mp, lmt, a)
+    return lm, gm.muscle_model.output(mp, lm, jnp.zeros_like(lm), lmt, a)
 
 
 def rollout_advance(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array, carry: _Carry,
@@ -223,7 +278,7 @@ def rollout_metrics(gm: "mdl.GaitModel", cfg: SimConfig, carry: _Carry) -> Metri
     return Metrics(
         distance_m=carry.d.qpos[gm.pelvis_qpos[0]] - carry.x0, fell=~carry.alive & carry.ok,
         fall_time_s=carry.t_fall, failed=~carry.ok, work_pos_j=carry.work,
-        duration_s=jnp.float32(cfg.duration_s))
+        duration_s=jnp.float32(cfg.duration_s), metabolic_j=carry.energy)
 
 
 def rollout(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array,

@@ -63,6 +63,10 @@ def _main(argv=None) -> int:
     ap.add_argument("--skip-mjx", action="store_true",
                     help="skip the MJX throughput rows (e.g. a guard-only call; implies --no-baseline)")
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--against", action="append", default=None, metavar="KEY=VALUE",
+                    help="also time the config with these extra overrides (repeatable), alternating "
+                         "rep by rep with the plain config at the largest --batch, e.g. "
+                         "--against muscle.model='\"compliant\"'")
     ap.add_argument("--profile", action="store_true",
                     help="also time physics alone, + harness, + sensors/controller at the largest batch")
     ap.add_argument("--devices", type=int, default=1, metavar="N",
@@ -163,6 +167,15 @@ def _main(argv=None) -> int:
                   f"controller {100 * cc['controller_share']:.0f} % of wall): {cc['env_steps_s']:.0f} env-steps/s, "
                   f"{cc['sim_s_per_s']:.1f} sim-s/s; best MJX / C closed = "
                   f"{result['ratio_best_mjx_over_c_closed']:.2f}", flush=True)
+    if args.against:
+        from mjxgait.benchmarks.kernels import bench_against
+        ex_b = experiment(args.config, list(overrides) + list(args.against), duration)
+        ab = bench_against(ex, ex_b, max(batches), args.reps)
+        ab["against"] = list(args.against)
+        result["against"] = ab
+        print(f"against {' '.join(args.against)} (batch {ab['batch']}, alternating, {ab['reps']} reps): "
+              f"{ab['a']['sim_s_per_s']:.1f} -> {ab['b']['sim_s_per_s']:.1f} sim-s/s, "
+              f"ratio {ab['ratio_b_over_a']:.3f}", flush=True)
     if args.guard:
         g = accuracy_guard(args.config, overrides, args.guard_duration, args.guard,
                            args.guard_fine_timestep, ref_control=args.guard_ref)

@@ -79,6 +79,8 @@ class Trajectory(NamedTuple):
       muscle_power:    (T, 18) mechanical power of each muscle, F * shortening speed [W]
                                 (> 0 while the muscle does positive work)
       alive:           (T,)    bool: not fallen and state finite at this sample
+      metabolic_energy: (T,)   gross metabolic energy since t = 0 [J] (Bhargava 2004 +
+                                basal, :mod:`mjxgait.body.metabolics`); None if not recorded
     """
 
     t: jax.Array
@@ -93,3 +95,4 @@ class Trajectory(NamedTuple):
     muscle_force: jax.Array
     muscle_power: jax.Array
     alive: jax.Array
+    metabolic_energy: jax.Array = None

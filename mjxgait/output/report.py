@@ -104,7 +104,8 @@ def evaluate_one(ex: Experiment, theta, say=None) -> dict:
     # robust gait measures (mjxgait issue 12): summary["gait"], period_s and cadence
     gsum, gm = gait.summarise_gait(res.traj, load_default_reference(), skip_s=o.skip_s,
                                    dt=ex.sim_cfg.record_dt, with_measures=True,
-                                   leg_length=gait.leg_length_m(ex.gm.mj_model))
+                                   leg_length=gait.leg_length_m(ex.gm.mj_model),
+                                   body_mass=ex.gm.body_weight / 9.81)
     one = lambda tree: jax.tree_util.tree_map(lambda a: np.asarray(a[0]), tree)  # noqa: E731
     return dict(res=one(res), fitness=float(fit[0]), terms={k: float(v[0]) for k, v in terms.items()},
                 xcorr=one(xr), gait=one(gp), theta_full=np.asarray(ex.expand(theta)[0]),

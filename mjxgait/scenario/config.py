@@ -57,6 +57,17 @@ DEFAULTS: dict[str, Any] = {
         "init_pose": "stand",       # "stand" | "walk" (mid-stride, right heel strike; sim.py)
         "chunk": 0,                 # candidates per device chunk, 0 = whole population
         "unroll": 1,                # unroll factor of the physics sub-step loop (speed only)
+        "slope_deg": 0.0,           # ground slope [deg], > 0 uphill (gravity tilted in the sagittal plane)
+        "push_force": 0.0,          # [N] horizontal pelvis pushes (SCONE's perturbed-gait protocol); 0 = none
+        "push_duration_s": 0.2,     # each push lasts this long [s]
+        "push_start_s": 3.0,        # the first push (backward) [s]
+        "push_interval_s": 2.0,     # then every interval, alternating forward / backward [s]
+    },
+    "muscle": {
+        "model": "rigid",           # "rigid" (MuJoCo muscles) | "compliant" (elastic tendon, mjxgait.body.muscle)
+        "muscles": [],              # the compliant ones: base names ("soleus") or full ("soleus_r"); [] = all
+        "tendon_strain": 0.049,     # tendon strain at F_max (De Groote 2016 / OpenSim default)
+        "fiber_damping": 0.01,      # fibre damping [F_max per v_max l_opt]
     },
     "harness": {
         "enabled": True,
@@ -131,6 +142,7 @@ CHOICES = {
     "optimizer.init": ("defaults", "shipped"),
     "objective.robust_reduce": ("min", "mean"),
     "sim.init_pose": ("stand", "walk"),
+    "muscle.model": ("rigid", "compliant"),
 }
 POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "sim.unroll", "objective.robust_starts",
             "optimizer.population",
@@ -143,9 +155,11 @@ RANGES = {
     "sim.control_dt": (0.0, 0.1), "sim.record_dt": (0.0, 1.0), "sim.timestep": (0.0, 0.01),
     "sim.iterations": (0, 1000), "sim.ls_iterations": (0, 1000), "sim.fall_height": (0.0, 2.0),
     "sim.max_trunk_lean": (0.0, math.pi), "sim.init_speed": (-5.0, 5.0), "sim.chunk": (0, None),
-    "sim.unroll": (1, 1000),
+    "sim.unroll": (1, 1000), "sim.slope_deg": (-20.0, 20.0), "sim.push_force": (0.0, 2000.0),
+    "sim.push_duration_s": (0.0, 10.0), "sim.push_start_s": (0.0, 3600.0), "sim.push_interval_s": (0.01, 3600.0),
     "harness.k": (0.0, 1e6), "harness.rest_length": (0.0, 3.0), "harness.anchor_height": (0.0, 5.0),
     "harness.damping": (0.0, 1e5),
+    "muscle.tendon_strain": (0.005, 0.2), "muscle.fiber_damping": (0.0, 1.0),
     "objective.period_min": (0.0, 10.0), "objective.period_max": (0.0, 10.0),
     "objective.n_periods": (1, 1000), "objective.n_shifts": (1, 1000), "objective.skip_s": (0.0, 3600.0),
     "objective.target_speed": (0.0, 10.0), "objective.robust_starts": (1, 1000),
@@ -406,6 +420,20 @@ class SimSection(_Section):
     init_pose: str
     chunk: int
     unroll: int
+    slope_deg: float
+    push_force: float
+    push_duration_s: float
+    push_start_s: float
+    push_interval_s: float
+
+
+@dataclasses.dataclass(frozen=True)
+class MuscleSection(_Section):
+    """``[muscle]``: muscle model, which muscles use it, tendon strain at F_max, fibre damping."""
+    model: str
+    muscles: tuple[str, ...]
+    tendon_strain: float
+    fiber_damping: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -501,6 +529,7 @@ class Config(_Section):
     duration_s: float
     model: str
     sim: SimSection
+    muscle: MuscleSection
     harness: HarnessSection
     controller: ControllerSection
     mlr: MLRSection
@@ -521,7 +550,7 @@ class Config(_Section):
         return _build(d)
 
 
-_SECTIONS: dict[str, type] = {"sim": SimSection, "harness": HarnessSection, "controller": ControllerSection,
+_SECTIONS: dict[str, type] = {"sim": SimSection, "muscle": MuscleSection, "harness": HarnessSection, "controller": ControllerSection,
                               "mlr": MLRSection, "objective": ObjectiveSection,
                               "optimizer": OptimizerSection, "output": OutputSection,
                               "optimizer.fidelity": FidelitySection}

@@ -119,7 +119,7 @@ class Experiment:
         lo, hi = (float(x) for x in o.speed_band)
         return dict(joint_range=self.gm.joint_range, speed_lo=lo, speed_hi=hi,
                     grf_threshold=o.grf_threshold, trunk_target=o.trunk_target,
-                    ref_curves=reference_curves(load_default_reference()))
+                    body_mass=self.gm.body_weight / 9.81, ref_curves=reference_curves(load_default_reference()))
 
     def start_offsets(self) -> np.ndarray:
         """(S,) initial forward-speed offsets [m/s] of the robust starts (``objective.
@@ -189,10 +189,15 @@ def build_experiment(cfg: Config) -> Experiment:
     """Resolve every part of a validated config (see :mod:`mjxgait.scenario.config`)."""
     s, h = cfg.sim, cfg.harness
     try:
+        mu = cfg.muscle
         gm = mdl.load_model(cfg.model, timestep=s.timestep or None,
-                            iterations=s.iterations or None, ls_iterations=s.ls_iterations or None)
+                            iterations=s.iterations or None, ls_iterations=s.ls_iterations or None,
+                            muscle_model=mu.model, compliant=tuple(mu.muscles), slope_deg=s.slope_deg,
+                            tendon_strain=mu.tendon_strain, fiber_damping=mu.fiber_damping)
     except FileNotFoundError as e:
         raise ConfigError(str(e)) from None
+    except ValueError as e:
+        raise ConfigError(f"muscle.muscles: {e}") from None
     try:
         harness = mdl.HarnessConfig(enabled=h.enabled, k=h.k, rest_length=h.rest_length,
                                     anchor_height=h.anchor_height, damping=h.damping,
@@ -202,7 +207,9 @@ def build_experiment(cfg: Config) -> Experiment:
     sim_cfg = sim.SimConfig(duration_s=cfg.duration_s, control_dt=s.control_dt,
                             record_dt=s.record_dt, fall_height=s.fall_height,
                             max_trunk_lean=s.max_trunk_lean, init_speed=s.init_speed,
-                            harness=harness, unroll=s.unroll, init_pose=s.init_pose)
+                            harness=harness, unroll=s.unroll, init_pose=s.init_pose,
+                            push=(s.push_force, s.push_duration_s, s.push_start_s, s.push_interval_s)
+                            if s.push_force > 0 else ())
     try:
         sim_cfg.counts(gm.timestep)
     except ValueError as e:
