@@ -18,6 +18,15 @@ jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
+def locked(names) -> bool:
+    """The installed versions of the distributions ``names`` are the lock's (constraints.txt):
+    the condition for the tests that compare with bits recorded under the lock."""
+    from mjxgait.core import versions
+    lock = versions.read_lock(REPO / "constraints.txt")
+    have = versions.installed_versions(names)
+    return all(have[n] == lock.get(n) for n in names)
+
+
 @pytest.fixture(scope="session")
 def gait2d():
     """The planar 18-muscle model, loaded once per test session."""

@@ -53,7 +53,7 @@ def test_zero_activation_stays_finite_and_relaxes_at_1ms():
     lm_static = jax.vmap(lambda x: model.init(SOL, x[None], jnp.zeros(1)))(jnp.asarray(lmt, jnp.float32))
     f_static = jax.vmap(lambda l, x: model.output(SOL, l, jnp.zeros(1), x[None], jnp.zeros(1)).tendon_force)(
         lm_static, jnp.asarray(lmt, jnp.float32))
-    err = np.abs(f - np.asarray(f_static)[:, 0, 0] if np.ndim(f_static) == 3 else f - np.asarray(f_static)[:, 0])
+    err = np.abs(f - np.asarray(f_static).reshape(-1))
     assert np.max(err[100:]) < 0.03 * 3549.0 and np.max(f) > 0.3 * 3549.0     # the stretch loads it
 
 
@@ -75,8 +75,7 @@ def test_registry_and_names():
     assert msl.make_muscle_model("rigid").external is False
     with pytest.raises(ValueError, match="unknown muscle model"):
         msl.make_muscle_model("hill3")
-    assert mdl.compliant_names(["soleus", "gastroc_l"]) == ("gastroc_l", "soleus_r", "soleus_l") or \
-        set(mdl.compliant_names(["soleus", "gastroc_l"])) == {"soleus_r", "soleus_l", "gastroc_l"}
+    assert mdl.compliant_names(["soleus", "gastroc_l"]) == ("soleus_r", "gastroc_l", "soleus_l")   # model order
     assert mdl.compliant_names(["all"]) == MUSCLE_NAMES
     with pytest.raises(ValueError, match="unknown muscle"):
         mdl.compliant_names(["solues"])

@@ -18,12 +18,8 @@ RIGID_0_3S = {
 
 
 def _locked() -> bool:
-    from pathlib import Path
-    from mjxgait.core import versions
-    lock = versions.read_lock(Path(__file__).resolve().parents[1] / "constraints.txt")
-    names = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy")
-    have = versions.installed_versions(names)
-    return all(have[n] == lock.get(n) for n in names)
+    from conftest import locked
+    return locked(("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy"))
 
 
 def test_rigid_rollout_bit_identical_to_before_the_muscle_protocol():

@@ -216,12 +216,8 @@ PRE_SPLIT = {
 
 def _locked() -> bool:
     """The installed jax, jaxlib, evosax, flax and numpy are the lock's."""
-    from pathlib import Path
-    from mjxgait.core import versions
-    lock = versions.read_lock(Path(__file__).resolve().parents[1] / "constraints.txt")
-    names = ("jax", "jaxlib", "evosax", "flax", "numpy")
-    have = versions.installed_versions(names)
-    return all(have[n] == lock.get(n) for n in names)
+    from conftest import locked
+    return locked(("jax", "jaxlib", "evosax", "flax", "numpy"))
 
 
 @pytest.mark.parametrize("case", sorted(PRE_SPLIT))

@@ -37,10 +37,10 @@ import jax
 import jax.numpy as jnp
 from jax.typing import ArrayLike
 
+from mjxgait.analysis.gait_measures import BODY_MASS_KG  # the Experiment passes its model's mass
 from mjxgait.core.types import JOINT_NAMES, Trajectory
 
 COST_TERMS = ("speed_band", "effort", "grf_excess", "limit", "trunk", "cot")
-BODY_MASS_KG = 74.53          # gait2d (H0918); the Experiment passes its model's mass
 EVENT_TERMS = ("stance", "hs_corr")
 STANCE_TARGET, DOUBLE_SUPPORT_TARGET = 0.61, 0.22
 #: joints whose limits :func:`limit_engagement` watches (knee extension, ankle both ways)

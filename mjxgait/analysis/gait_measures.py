@@ -51,6 +51,8 @@ from mjxgait.analysis.gait_events import cycle_sample, foot_events, hysteresis, 
 #: hip height above the floor with the leg straight (hip, knee, ankle 0) in gait2d.xml
 #: (H0918); ``leg_length_m(mj_model)`` recomputes it; tests check the two agree.
 LEG_LENGTH_M = 0.883
+#: gait2d's (H0918) total mass [kg]; the Experiment and the report pass their model's
+BODY_MASS_KG = 74.53
 G = 9.81
 REF_SIGNALS = ("hip_r", "knee_r", "ankle_r", "grf.vertical_r")
 KNEE_LIMIT_RAD = float(np.deg2rad(-5.0))

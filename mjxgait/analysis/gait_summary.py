@@ -15,7 +15,7 @@ import numpy as np
 from jax.typing import ArrayLike
 
 from mjxgait.analysis.gait_fidelity import fidelity_measures
-from mjxgait.analysis.gait_measures import G, LEG_LENGTH_M, GaitMeasures, measures_from_trajectory
+from mjxgait.analysis.gait_measures import BODY_MASS_KG, LEG_LENGTH_M, GaitMeasures, measures_from_trajectory
 from mjxgait.analysis.reference import Reference
 from mjxgait.core.types import Trajectory
 
@@ -152,7 +152,7 @@ def acceptance(measures: dict[str, Any]) -> dict[str, Any]:
 
 def summarise_gait(traj: Trajectory, ref: Reference | ArrayLike | None = None, *, skip_s: float = 0.0,
                    dt: float | None = None, leg_length: float = LEG_LENGTH_M, index: int = 0,
-                   with_measures: bool = False, body_mass: float = 731.15 / G,
+                   with_measures: bool = False, body_mass: float = BODY_MASS_KG,
                    **kw: Any) -> dict[str, Any] | tuple[dict[str, Any], GaitMeasures]:
     """Batched ``Trajectory`` -> ``gait`` dict of candidate ``index`` with ``acceptance``
     (and that candidate's numpy ``GaitMeasures`` too if ``with_measures``). ``body_mass``

@@ -11,18 +11,26 @@ DEFAULT_SET = ["controller.arch=muscle8", "harness.enabled=true"]
 
 
 
+def _checksummed(ex):
+    """``t -> (distance (batch,), checksum (batch,))`` of ``ex.rollout``: the checksum of the
+    whole trajectory keeps XLA from dropping the 100-Hz recording."""
+    import jax
+    import jax.numpy as jnp
+
+    def run(t):
+        r = ex.rollout(t)
+        rec = sum(jnp.sum(x.astype(jnp.float32).reshape(x.shape[0], -1), -1)
+                  for x in jax.tree_util.tree_leaves((r.traj, r.aux, r.qpos)))
+        return r.metrics.distance_m, rec
+    return run
+
+
 def bench_mjx(ex, batch: int, reps: int = 3, devices: int = 1) -> dict:
     """One batch size; ``devices > 1``: the batch split over that many local devices."""
     import jax
     import jax.numpy as jnp
     th = jnp.asarray(thetas(ex, batch))
-    def run(t):
-        # return a checksum of the whole trajectory so XLA cannot drop the 100-Hz recording
-        r = ex.rollout(t)
-        rec = sum(jnp.sum(x.astype(jnp.float32).reshape(x.shape[0], -1), -1)
-                  for x in jax.tree_util.tree_leaves((r.traj, r.aux, r.qpos)))
-        return r.metrics.distance_m, rec                       # both (batch,)
-
+    run = _checksummed(ex)
     f = jax.jit(run)
     if devices > 1:  # noqa: SIM108
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -57,18 +65,9 @@ def bench_against(ex_a, ex_b, batch: int, reps: int = 3) -> dict:
     the ratio b / a of the simulated seconds per wall second."""
     import jax
     import jax.numpy as jnp
-    th = jnp.asarray(thetas(ex_a, batch))
-
-    def make(ex):
-        def run(t):
-            r = ex.rollout(t)
-            rec = sum(jnp.sum(x.astype(jnp.float32).reshape(x.shape[0], -1), -1)
-                      for x in jax.tree_util.tree_leaves((r.traj, r.aux, r.qpos)))
-            return r.metrics.distance_m, rec
-        return jax.jit(run)
-
     import time
-    fs = [make(ex_a), make(ex_b)]
+    th = jnp.asarray(thetas(ex_a, batch))
+    fs = [jax.jit(_checksummed(ex)) for ex in (ex_a, ex_b)]
     compile_s, walls = [], [[], []]
     for f in fs:
         t0 = time.perf_counter()

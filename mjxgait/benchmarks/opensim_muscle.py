@@ -94,7 +94,7 @@ def _ours_fn():
         def body(lm, x):
             lmt_k, a_k = x
             lm, o = model.step(p, lm, lmt_k[None], a_k[None], DT)
-            rate = met.bhargava2004(met.muscle_mass(p.fmax, p.lopt), a_k[None], a_k[None], o.fiber_length,
+            rate = met.bhargava2004(met.muscle_mass(p.fmax, p.lopt), a_k[None], o.fiber_length,
                                     o.fiber_velocity, o.active_force, o.passive_force)
             return lm, (o.tendon_force[0], lm[0], rate.total[0])
 
@@ -161,7 +161,7 @@ def run_opensim(p: msl.MuscleParams, case: Case) -> dict:
     mgr.setIntegratorMaximumStepSize(DT)
     mgr.initialize(s)
     out = {"force": [], "fiber_length": [], "metabolic": []}
-    basal = probe.get_basal_coefficient() * 1.0
+    basal = probe.get_basal_coefficient() * 1.0        # x the 1-kg slider body, the only mass
     for k, t in enumerate(case.t):
         if k:
             s = mgr.integrate(float(t))

@@ -47,12 +47,12 @@ class EnergyRates(NamedTuple):
     work: jax.Array
 
 
-def bhargava2004(mass, u, a, fiber_length, fiber_velocity, active_force, passive_force,
+def bhargava2004(mass, u, fiber_length, fiber_velocity, active_force, passive_force,
                  slow_twitch=SLOW_TWITCH) -> EnergyRates:
-    """Bhargava 2004 rates [W] of muscles of mass ``mass`` [kg] (n,), see the module text.
-    ``fiber_length`` [l_opt], ``fiber_velocity`` [m/s], forces [N]; ``a`` is unused by the
-    default model (kept for the force-dependent shortening variant's isometric force)."""
-    del a
+    """Bhargava 2004 rates [W] of muscles of mass ``mass`` [kg] (n,), see the module text:
+    excitation ``u``, ``fiber_length`` [l_opt], ``fiber_velocity`` [m/s], forces [N]. (The
+    default model needs no activation: only OpenSim's optional force-dependent shortening
+    heat uses it.)"""
     r = slow_twitch
     slow = r * jnp.sin(0.5 * jnp.pi * u)
     fast = (1.0 - r) * (1.0 - jnp.cos(0.5 * jnp.pi * u))

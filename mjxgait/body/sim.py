@@ -215,7 +215,7 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
         power = jnp.where(step_ok, mdl.muscle_power(gm, d_new), 0.0)
         work = c.work + jnp.sum(jnp.maximum(power, 0.0)) * cfg.control_dt
         f = mdl.fiber_state(gm, d_new, mo_new if comp else None)
-        rate = jnp.sum(met.bhargava2004(mass, u, d_new.act[act_idx], f.fiber_length, f.fiber_velocity,
+        rate = jnp.sum(met.bhargava2004(mass, u, f.fiber_length, f.fiber_velocity,
                                         f.active_force, f.passive_force).total) + basal
         energy = c.energy + jnp.where(step_ok, rate, 0.0) * cfg.control_dt
         now_dead = c.alive & ~(finite & upright)
