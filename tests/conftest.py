@@ -3,12 +3,24 @@ before jax is imported), and a session-scoped ``gait2d`` model fixture."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-_flag = "--xla_cpu_enable_concurrency_optimized_scheduler=false"   # avoids CPU deadlocks
-if _flag not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
+#: XLA's LLVM back end at -O0: the suite is compile-bound (short rollouts), and this cuts a
+#: rollout's compile by about 40 % on a 2-core CPU (single_joint + test_sim fall test: 104 s
+#: -> 64 s, measured 2026-12-18) with no loss on the longest rollouts (the 10-s muscle8 walk:
+#: 46 s either way). Results agree within every tolerance of the suite but not to the bit: the
+#: tests that compare with bits recorded at the default level rerun themselves at it
+#: (:func:`rerun_at_default_xla`). ``MJXGAIT_TEST_DEFAULT_XLA=1`` runs the suite at the default.
+FAST_COMPILE = "--xla_backend_optimization_level=0"
+_flags = ["--xla_cpu_enable_concurrency_optimized_scheduler=false"]   # avoids CPU deadlocks
+if os.environ.get("MJXGAIT_TEST_DEFAULT_XLA") != "1":
+    _flags.append(FAST_COMPILE)
+for _flag in _flags:
+    if _flag not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _flag).strip()
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(REPO / ".jax_cache"))
 
 import jax  # noqa: E402
@@ -25,6 +37,21 @@ def locked(names) -> bool:
     lock = versions.read_lock(REPO / "constraints.txt")
     have = versions.installed_versions(names)
     return all(have[n] == lock.get(n) for n in names)
+
+
+def rerun_at_default_xla(request) -> bool:
+    """For a test that compares with bits recorded at XLA's default optimisation level: if
+    this session compiles at -O0 (:data:`FAST_COMPILE`), run the test again in a fresh pytest
+    process at the default level, assert that it passed, and return True (the caller then
+    returns). Returns False when the session already runs at the default level."""
+    if FAST_COMPILE not in os.environ.get("XLA_FLAGS", ""):
+        return False
+    env = dict(os.environ, MJXGAIT_TEST_DEFAULT_XLA="1",
+               XLA_FLAGS=os.environ["XLA_FLAGS"].replace(FAST_COMPILE, "").strip())
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:randomly",
+                        request.node.nodeid], cwd=REPO, env=env, capture_output=True, text=True)
+    assert r.returncode == 0, f"at XLA's default optimisation level:\n{r.stdout[-4000:]}{r.stderr[-2000:]}"
+    return True
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,10 @@ from mjxgait import build_experiment, load_config
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("config", ["single_joint", "joint6_walk", "muscle8_walk", "phase4_init", "balance"])
+#: muscle8_walk and balance run in CI inside test_shipped_params / test_shipped_gait /
+#: test_shipped_balance (their shipped files, longer rollouts); here only under full_check
+@pytest.mark.parametrize("config", ["single_joint", "joint6_walk", "phase4_init",
+                                    *(pytest.param(c, marks=pytest.mark.full_check) for c in ("muscle8_walk", "balance"))])
 def test_architecture_runs_in_batched_rollout(config):
     # The config's own parameter set, one candidate, 0.3 s: what `simulate` runs, so the
     # scenario notebooks (tests/test_notebooks.py) find this program in the compilation cache.

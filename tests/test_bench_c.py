@@ -50,7 +50,7 @@ def test_c_sensors_equal_mjx_sensors(ex):
         np.testing.assert_allclose(a, b, atol=tol, rtol=1e-3, err_msg=name)
 
 
-@pytest.mark.slow
+@pytest.mark.full_check       # an expected failure (xfail) costs 30 s of CI: run under full_check
 def test_closed_loop_c_follows_mjx(ex):
     th = bench_common.thetas(ex, 2)
     P = np.asarray(ex.expand(jnp.asarray(th)))

@@ -16,11 +16,13 @@ def test_unknown_key_exits_clearly(capsys):
     assert "unknown config key" in err and "Traceback" not in err
 
 
-def test_missing_config_and_params(tmp_path, capsys):
+def test_missing_config_and_params(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)                 # the default --out is runs/... under the cwd
     assert simulate.main(["no_such_config"]) == 2
     assert "config not found" in capsys.readouterr().err
     assert simulate.main(["default", "--params", str(tmp_path / "none.json")]) == 2
     assert "not found" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()     # a failed run leaves no empty folder
 
 
 @pytest.mark.parametrize("doc, msg", [
@@ -33,6 +35,7 @@ def test_bad_parameter_files(tmp_path, capsys, doc, msg):
     p.write_text(json.dumps(doc))
     assert simulate.main(["default", "--params", str(p), "--out", str(tmp_path / "o")]) == 2
     assert msg in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_resume_requires_checkpoint(tmp_path, capsys):
@@ -127,10 +130,19 @@ def test_simulate_writes_strict_summary(tmp_path, capsys):
     assert s["versions"]["jax"] == jax.__version__
     cap = capsys.readouterr()
     assert "xcorr" in cap.out and "[mjxgait]" not in cap.out          # progress goes to stderr
-    assert "compiling" in cap.err and "simulating" in cap.err
+    # compiled here, or loaded from the program cache that an earlier run in this cache stored
+    assert ("compiling" in cap.err or "from the program cache" in cap.err) and "simulating" in cap.err
     g = s["gait"]                              # SPEC keys of the robust gait measures
     for k in ("stance_fraction", "double_support", "flight_fraction", "onsets_per_stride", "foot_load_bw",
               "harness_load_bw", "grf_peaks_bw", "knee_lr_flexion_deg", "trunk_lean_deg", "cadence_steps_min",
               "stride_length_m", "joints", "acceptance"):
         assert k in g, k
     assert s["period_s"] == g["period_s"] is None and g["acceptance"]["all_pass"] is False   # no stride in 0.3 s
+    # bands named after their measure; those a 0.3-s run cannot measure say so
+    acc = g["acceptance"]
+    assert acc["knee_lr_flexion"]["result"] == "not measurable" and acc["knee_lr_flexion"]["pass"] is None
+    assert "knee_lr_flexion_deg" in acc["knee_lr_flexion"] and "value" not in acc["knee_lr_flexion"]
+    assert acc["no_fall"]["fell"] is s["fell"] and acc["no_fall"]["pass"] is (not s["fell"])
+    assert "knee_lr_flexion" in s["bands"]["not_measurable"]
+    assert cap.out.splitlines()[-1] == f"verdict: {s['verdict']}"
+    assert f"of {sum(len(v) for v in s['bands'].values())} bands pass" in s["verdict"]

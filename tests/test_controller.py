@@ -65,7 +65,9 @@ def run(ctrl, p, n_steps: int = 4):
 
 
 def test_registry_is_the_one_list():
-    assert C.CHOICES["controller.arch"] is registry.ARCH_NAMES == tuple(registry.REGISTRY)
+    # config validation reads the registry's keys from its source (no jax import): equal to
+    # the imported registry, in order
+    assert C.CHOICES["controller.arch"] == C._arch_names() == registry.ARCH_NAMES == tuple(registry.REGISTRY)
     readme = (ROOT / "README.md").read_text()
     m = re.search(r"<!-- registry:begin[^>]*-->\n(.*?)\n<!-- registry:end -->", readme, re.S)
     assert m and m.group(1) == registry.markdown_table(), "README table != registry.markdown_table()"
@@ -101,7 +103,13 @@ def test_descriptive_hooks():
     assert build("muscle8").rhythm_frequency(build("muscle8").spec.defaults()) is None
 
 
-@pytest.mark.parametrize("arch", registry.ARCH_NAMES)
+#: the four CPG networks take 15-25 s of compile each on a 2-core CPU: under full_check (the
+#: by-name reading they check is the same ParamSpec code as the reflex controllers')
+HEAVY_REORDER = ("muscle8_reflex", "muscle8", "joint6", "phase4")
+
+
+@pytest.mark.parametrize("arch", [pytest.param(a, marks=pytest.mark.full_check) if a in HEAVY_REORDER else a
+                                  for a in registry.ARCH_NAMES])
 def test_reordering_the_spec_changes_nothing(arch):
     """A permuted spec with the correspondingly permuted vector gives the same state, u and
     aux: controllers read parameters by name only."""

@@ -80,7 +80,7 @@ def test_failed_stay_nan_and_validation():
     F.check_fidelity([2.0, 5.0], [0.5, 0.25], 10.0, 0.01)
 
 
-@pytest.mark.slow
+@pytest.mark.full_check       # two rollout compiles; the staging logic itself is checked above without MJX
 def test_staged_mjx_rollout_equals_full():
     from mjxgait.scenario.config import load_config
     from mjxgait.scenario.experiment import build_experiment

@@ -209,10 +209,11 @@ def test_grf_equals_body_weight_when_held(gait2d):
     assert tot[0] == pytest.approx(tot[2], rel=0.05)  # heel r ~ heel l (symmetric stance)
 
 
-@pytest.mark.slow
+@pytest.mark.full_check
 def test_gradient_through_steps_is_finite(gait2d):
     """Reverse-mode gradient of the pelvis height after 30 steps w.r.t. a constant
-    excitation (activation dynamics with tausmooth = 0.01, iterations = 1)."""
+    excitation (activation dynamics with tausmooth = 0.01, iterations = 1). CI checks a
+    gradient through MJX against finite differences in test_sim.py."""
     gm = gait2d
     d0 = gm.make_data()
 

@@ -22,9 +22,13 @@ def _locked() -> bool:
     return locked(("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy"))
 
 
-def test_rigid_rollout_bit_identical_to_before_the_muscle_protocol():
+@pytest.mark.full_check   # 40 s; CI re-simulates the rigid human_walk file in test_shipped_params
+def test_rigid_rollout_bit_identical_to_before_the_muscle_protocol(request):
     if jax.default_backend() != "cpu" or not _locked():
         pytest.skip("values recorded on the CPU backend under constraints.txt")
+    from conftest import rerun_at_default_xla
+    if rerun_at_default_xla(request):
+        return
     ex = build_experiment(load_config("human_walk").with_(duration_s=0.3))
     assert ex.cfg.muscle.model == "rigid" and len(ex.gm.compliant) == 0
     res = jax.jit(ex.rollout)(ex.initial_theta()[None].astype(np.float32))

@@ -190,7 +190,7 @@ def test_grad_of_one_step_is_finite(ctrls):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("arch", ["muscle8", "phase4"])
+@pytest.mark.parametrize("arch", ["muscle8", pytest.param("phase4", marks=pytest.mark.full_check)])
 def test_grad_wrt_free_vector_is_finite(ctrls, arch):
     c = ctrls[arch]
     theta0 = jnp.asarray(c.spec.defaults(free_only=True))

@@ -32,6 +32,19 @@ def test_notebook_executes(name, monkeypatch, tmp_path):
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NB_DIR)}}).execute()
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
     assert not errors, [f"{e['ename']}: {e['evalue']}" for e in errors]
+    # the kernel has ended: the run folders it made are gone (nothing left in /tmp)
+    assert not list(tmp_path.glob("mjxgait-nb-*")), sorted(p.name for p in tmp_path.iterdir())
+
+
+def test_every_temporary_run_folder_is_removed_at_the_end():
+    """A notebook that makes its own run folder (``tempfile.mkdtemp``) registers its removal
+    for when the kernel ends, so running it by hand leaves nothing in /tmp."""
+    import nbformat
+    for name in NOTEBOOKS:
+        code = "\n".join(c.source for c in nbformat.read(NB_DIR / name, as_version=4).cells if c.cell_type == "code")
+        made = re.findall(r"^\s*(\w+)(?: = |\.append\()tempfile\.mkdtemp\(", code, re.M)
+        removed = re.findall(r"atexit\.register\(shutil\.rmtree, (\w+)", code)
+        assert sorted(made) == sorted(removed), f"{name}: made {made}, removed at exit {removed}"
 
 
 def test_notebooks_exist_with_cleared_outputs():

@@ -221,12 +221,16 @@ def _locked() -> bool:
 
 
 @pytest.mark.parametrize("case", sorted(PRE_SPLIT))
-def test_trajectory_bit_identical_to_pre_split(spec6, case):
+def test_trajectory_bit_identical_to_pre_split(spec6, case, request):
     """The CMA trajectory of a fixed seed did not move in the split of optimize.py into
-    cmaes/checkpoint/callbacks/driver (bit for bit; float32 on the CPU backend), under the
-    locked versions (``bash .ci/run --latest`` installs others: skipped there)."""
+    cmaes/checkpoint/callbacks/driver (bit for bit; float32 on the CPU backend, XLA's default
+    optimisation level), under the locked versions (``bash .ci/run --latest`` installs
+    others: skipped there)."""
     if jax.default_backend() != "cpu" or not _locked():
         pytest.skip("values recorded on the CPU backend under constraints.txt")
+    from conftest import rerun_at_default_xla
+    if rerun_at_default_xla(request):
+        return
     kw, best, theta, mean, std, pop = PRE_SPLIT[case]
     r = run_cmaes(rosenbrock, spec6, CMAConfig(**kw), progress=False)
     hexes = lambda a: [float(x).hex() for x in np.asarray(a, np.float32)]  # noqa: E731

@@ -3,8 +3,9 @@ forward mode w.r.t. sigma_s, checked against the derivative of thesis Eq. 5.1 an
 central finite differences of the same simulator; bad input gives one ``error:`` line.
 
 One CLI run (module fixture, one compiled jvp program: about 70 s of CPU time on 2 cores,
-most of it the compile) serves the end-to-end checks, marked slow; the bad-input checks
-stop before any compile."""
+most of it the compile) serves the end-to-end checks, under ``full_check`` (CI's 20-minute
+budget; the estimators are checked in tests/test_sensitivity.py); the bad-input checks stop
+before any compile and run in CI."""
 import json
 import math
 
@@ -38,7 +39,7 @@ def _cell(doc, key, measure="rhythm_hz", param="rg.sigma_s"):
     return s[key][s["rows"].index(param)][s["cols"].index(measure)]
 
 
-@pytest.mark.slow
+@pytest.mark.full_check
 def test_writes_the_three_outputs(run):
     rc, out, doc = run
     assert rc == 0
@@ -57,7 +58,7 @@ def test_writes_the_three_outputs(run):
     assert math.isclose(_cell(doc, "normalized_mean"), 245.0 * _cell(doc, "mean"), rel_tol=1e-6)
 
 
-@pytest.mark.slow
+@pytest.mark.full_check
 def test_sigma_s_derivative_matches_eq51(run):
     """The rhythm's frequency and its sigma_s derivative against Eq. 5.1 (thesis §5.1)."""
     _, _, doc = run
@@ -69,7 +70,7 @@ def test_sigma_s_derivative_matches_eq51(run):
     assert se is not None and 0 < se < 0.02 * abs(d)
 
 
-@pytest.mark.slow
+@pytest.mark.full_check
 def test_derivative_matches_central_finite_differences(run):
     """jvp of the simulator vs central differences of the same simulator (step 0.4 % of
     the range, ~1 sigma_s unit): smooth in sigma_s, so they agree closely."""
@@ -79,7 +80,7 @@ def test_derivative_matches_central_finite_differences(run):
     assert abs(c["estimate"] / c["fd"] - 1) < 0.02, c
 
 
-@pytest.mark.slow
+@pytest.mark.full_check
 def test_contact_is_detected_and_auto_would_pick_es(run):
     """single_joint hangs in the harness with its feet touching the floor: the first-order
     body measures go through contact (overflowing tangents); auto picks ES there."""

@@ -14,12 +14,12 @@ PARAMS = sorted((Path(__file__).resolve().parents[1] / "sweeps" / "params").glob
 PARAMS.sort(key=lambda p: (shipped.check_config_name(p), p.stem))
 
 
-#: configs whose files CI re-simulates: the harness-free gaits (the numbers that drifted) and
-#: the muscle8 walk, whose 10-s program tests/test_shipped_gait.py compiles anyway. The other
-#: files' checks are marked ``full_check`` (tests/test_shipped_params_full.py): the suite's
-#: 20-minute CI budget cannot hold one more compile per config; run them with
-#: ``pytest -m full_check`` (about 5 min) or ``scripts/record_shipped.py --check``.
-CI_CONFIGS = ("human_walk", "human_walk_cpg", "muscle8_walk")
+#: files CI re-simulates: the two harness-free gaits (the numbers that drifted; the muscle8
+#: walk's file walks 10 s in tests/test_shipped_gait.py). The other files' checks (the
+#: variants of these configs, robust and h200, and muscle8_walk's numbers) are marked ``full_check``
+#: (tests/test_shipped_params_full.py): the suite's 20-minute CI budget cannot hold them; run
+#: them with ``pytest -m full_check`` or ``scripts/record_shipped.py --check``.
+CI_FILES = ("human_walk", "human_walk_cpg")
 
 
 def check(path):
@@ -29,7 +29,7 @@ def check(path):
     assert not bad, f"{path.name} under {got['versions']}: " + "; ".join(bad)
 
 
-IN_CI = [p for p in PARAMS if shipped.check_config_name(p) in CI_CONFIGS]
+IN_CI = [p for p in PARAMS if p.stem in CI_FILES]
 
 
 def test_every_shipped_file_records_its_check_and_versions():
@@ -44,7 +44,12 @@ def test_every_shipped_file_records_its_check_and_versions():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", IN_CI, ids=[p.stem for p in IN_CI])
-def test_shipped_file_reproduces_its_recorded_numbers(path):
+def test_shipped_file_reproduces_its_recorded_numbers(path, request):
+    # recorded by `simulate` at XLA's default optimisation level; the gaits are chaotic enough
+    # that the suite's -O0 round-off moves muscle8_walk's stance by 0.01 (tests/conftest.py)
+    from conftest import rerun_at_default_xla
+    if rerun_at_default_xla(request):
+        return
     check(path)
 
 

@@ -16,5 +16,8 @@ def test_the_two_sets_cover_every_shipped_file():
 @pytest.mark.slow
 @pytest.mark.full_check
 @pytest.mark.parametrize("path", FULL, ids=[p.stem for p in FULL])
-def test_file_reproduces_its_recorded_numbers(path):
+def test_file_reproduces_its_recorded_numbers(path, request):
+    from conftest import rerun_at_default_xla
+    if rerun_at_default_xla(request):        # recorded at XLA's default optimisation level
+        return
     check(path)

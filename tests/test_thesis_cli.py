@@ -79,3 +79,16 @@ def test_report_writes_the_tables_and_figures_of_a_thesis_json(tmp_path):
         assert key in md
     rows = doc["experiments"]["parkinson"]["rows"]
     assert md.count("| theta_mlr |") + md.count("| alpha_mlr |") + md.count("| sens_sens |") >= len(rows)
+
+
+def test_figure_titles_say_what_the_run_did():
+    """A freeze command on a gait that kept walking is titled with its speeds, not as a
+    freeze; a fall says when."""
+    from mjxgait.output.thesis_report import experiment_title
+    walk = {"fell": False, "fall_time_s": None, "speed_before_m_s": 1.1, "speed_frozen_m_s": 0.95}
+    t = experiment_title("fog", walk, "human_walk_cpg")
+    assert t == "freeze command (θ_MLR = 5) on human_walk_cpg: speed 1.10 m/s before, 0.95 m/s while commanded"
+    assert "freezing" not in t
+    assert experiment_title("init", {"fell": True, "fall_time_s": 0.93}, "g").endswith("fell at 0.93 s")
+    assert experiment_title("init", {"fell": False, "fall_time_s": None, "speed_steady_m_s": None}, "g") == \
+        "CPG release from standing on g: steady speed n/a"

@@ -73,3 +73,31 @@ def bhargava2004(mass, u, fiber_length, fiber_velocity, active_force, passive_fo
 def basal_rate(body_mass: float) -> float:
     """Basal metabolic rate [W] of the whole body (OpenSim: 1.2 W/kg * mass)."""
     return BASAL_W_PER_KG * float(body_mass)
+
+
+def wang2012(mass, u, a, fiber_length_norm, fiber_velocity, force, active_force,
+             slow_twitch=SLOW_TWITCH):
+    """Per-muscle Wang et al. 2012 effort rates [W] as SCONE's ``EffortMeasure`` computes
+    them (opensim-org/SCONE ``src/sconelib/scone/measures/EffortMeasure.cpp`` at
+    02840feee25d4a243beb3977c35bb144e49b4f64, ``GetWang2012``; its ``e`` adds the basal
+    1.51 W/kg * body mass once, not done here)::
+
+        f_a = 40 r sin(pi/2 u) + 133 (1 - r)(1 - cos(pi/2 u))      (u: excitation)
+        f_m = 74 r sin(pi/2 a) + 111 (1 - r)(1 - cos(pi/2 a))      (a: activation)
+        g(l~) = 0.5 (l~ < 0.5), l~ (< 1), -2 l~ + 3 (< 1.5), 0
+        E = m f_a + m g f_m + [v < 0] (0.25 F (-v) + F_act (-v))
+
+    ``fiber_length_norm`` l~ = fibre / l_opt, ``fiber_velocity`` [m/s] (< 0 shortening),
+    ``force`` F the muscle (tendon) force and ``active_force`` F_act the active fibre
+    force [N], ``mass`` [kg] (:func:`muscle_mass`); arrays broadcast (jnp or np)."""
+    xp = jnp if any(isinstance(x, jax.Array) for x in (u, a, fiber_length_norm)) else np
+    h = 0.5 * np.pi
+    fa = 40.0 * slow_twitch * xp.sin(h * u) + 133.0 * (1 - slow_twitch) * (1 - xp.cos(h * u))
+    fm = 74.0 * slow_twitch * xp.sin(h * a) + 111.0 * (1 - slow_twitch) * (1 - xp.cos(h * a))
+    l = fiber_length_norm
+    g = xp.where(l < 0.5, 0.5, xp.where(l < 1.0, l, xp.where(l < 1.5, -2.0 * l + 3.0, 0.0)))
+    short = xp.maximum(-fiber_velocity, 0.0)
+    return mass * fa + mass * g * fm + 0.25 * force * short + active_force * short
+
+
+WANG2012_BASAL_W_PER_KG = 1.51     # SCONE EffortMeasure m_Wang2012BasalEnergy = 1.51 * model mass

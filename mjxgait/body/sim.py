@@ -43,9 +43,16 @@ class SimConfig:
     model's keyframe) or "walk" (:data:`WALK_POSE`, right heel strike); remat: wrap each
     record-sample scan step in ``jax.checkpoint``, so reverse mode stores only the carry per
     record sample and recomputes its ticks (same values; memory O(n_records) instead of
-    O(physics steps)); push: () or (force [N], duration [s], first [s], interval [s]):
-    horizontal pushes on the pelvis, the first backward, then alternating every interval
-    (SCONE's perturbed-gait protocol: 100 N, 0.2 s, from 3 s, every 2 s), :func:`push_force`.
+    O(physics steps)); push: () or (force [N], duration [s], first [s], interval [s]
+    [, x, z]): horizontal pushes on the pelvis, the first backward, then alternating every
+    interval (SCONE's perturbed-gait protocol: 100 N, 0.2 s, from 3 s, every 2 s),
+    :func:`push_force`; the optional (x, z) [m] is the point of application in the pelvis
+    frame (forward, up; default the pelvis COM), SCONE's ``position_offset``;
+    init_state: an :class:`InitState` (named joint positions / velocities / activations
+    over ``init_pose``, e.g. SCONE's initial state), None = off; record_body: also record
+    the whole-body COM, the toes' COMs, the joint speeds and the Wang 2012 effort power
+    (its mean over each record interval) in ``aux`` (keys ``body.*``, :func:`body_signals`;
+    SCONE's measures, :mod:`mjxgait.analysis.scone_measure`).
     """
 
     duration_s: float = 3.0
@@ -59,6 +66,8 @@ class SimConfig:
     init_pose: str = "stand"
     remat: bool = False
     push: tuple = ()
+    init_state: "InitState | None" = None
+    record_body: bool = False
 
     def __post_init__(self):
         if self.init_pose not in INIT_POSES:
@@ -116,11 +125,30 @@ def push_force(push: tuple, t) -> jax.Array:
     """Horizontal pelvis force [N] at time ``t`` [s] of the protocol ``push`` = (F, duration,
     first, interval): -F (backward) during [first, first + duration), +F during the same
     window one interval later, and so on; 0 between pushes and before the first."""
-    f, dur, t0, dt = push
+    f, dur, t0, dt = push[:4]
     k = jnp.floor((t - t0) / dt)
     on = (t >= t0) & (t - t0 - k * dt < dur)
     sign = jnp.where(jnp.mod(k, 2) == 0, -1.0, 1.0)
     return jnp.where(on, sign * f, 0.0)
+
+
+def muscle_present(gm: "mdl.GaitModel") -> np.ndarray:
+    """(18,) 1 for a real muscle, 0 for a placeholder (the model's ``<numeric
+    name="muscle_present">``, e.g. h0914's bifemsh / rect_fem; all 1 without it)."""
+    m = gm.mj_model
+    i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, "muscle_present")
+    if i < 0:
+        return np.ones(len(gm.muscle_actuator_ids))
+    a = m.numeric_adr[i]
+    return np.asarray(m.numeric_data[a:a + m.numeric_size[i]], np.float64)
+
+
+def body_signals(gm: "mdl.GaitModel", d: mjx.Data, toes) -> dict:
+    """Whole-body signals of ``sim.record_body`` (SCONE's measures): ``body.com`` (x, z)
+    [m] of the whole-body COM, ``body.toes_x`` (2,) x of the toes' COMs [right, left],
+    ``body.joint_vel`` (6,) joint velocities [rad/s] (JOINT_NAMES)."""
+    return {"body.com": d.subtree_com[0, jnp.asarray([0, 2])], "body.toes_x": d.xipos[toes, 0],
+            "body.joint_vel": d.qvel[gm.joint_qvel]}
 
 
 def _finite(tree) -> jax.Array:
@@ -164,10 +192,117 @@ def pose_qpos(gm: "mdl.GaitModel", pose: str = "stand") -> np.ndarray:
     return q
 
 
+@dataclass(frozen=True)
+class InitState:
+    """A start state by name (hashable): ``qpos`` / ``qvel`` ((joint, value), ...) over the
+    ``init_pose`` posture and the ``init_speed`` start, ``activation`` ((muscle, a), ...)
+    (others keep the model's initial activation), and ``contact_load`` > 0: the pelvis
+    height is then moved until the total foot contact force |F| is that fraction of body
+    weight, to SCONE's 10 % (``initial_load``, FixTkState: the named pelvis height is the
+    search's start), 0 = keep the named height. ``source``: where the numbers came from."""
+
+    qpos: tuple = ()
+    qvel: tuple = ()
+    activation: tuple = ()
+    contact_load: float = 0.0
+    source: str = ""
+
+    @classmethod
+    def from_dict(cls, doc: dict, source: str = "") -> "InitState":
+        """From ``{"qpos": {joint: value}, "qvel": {...}, "activation": {muscle: a},
+        "contact_load": x}`` (a JSON file's content; other keys are ignored)."""
+        def pairs(key):
+            v = doc.get(key, {})
+            if not isinstance(v, dict) or not all(isinstance(x, (int, float)) and np.isfinite(x) for x in v.values()):
+                raise ValueError(f"init state {source}: {key!r} must map names to finite numbers")
+            return tuple((str(k), float(x)) for k, x in v.items())
+        load = doc.get("contact_load", 0.0)
+        if not isinstance(load, (int, float)) or not 0.0 <= load <= 5.0:
+            raise ValueError(f"init state {source}: contact_load must be in [0, 5] BW, got {load!r}")
+        return cls(pairs("qpos"), pairs("qvel"), pairs("activation"), float(load), source)
+
+    @classmethod
+    def load(cls, path) -> "InitState":
+        import json
+        from pathlib import Path
+        return cls.from_dict(json.loads(Path(path).read_text()), str(path))
+
+
+def _ids_of(m, objtype, names, what: str) -> list[int]:
+    ids = [mujoco.mj_name2id(m, objtype, n) for n in names]
+    bad = [n for n, i in zip(names, ids) if i < 0]
+    if bad:
+        raise ValueError(f"init state: unknown {what} {bad}")
+    return ids
+
+
+def contact_load(gm: "mdl.GaitModel", d: mujoco.MjData) -> float:
+    """Total |contact force| [BW] of the foot spheres in ``d`` (after ``mj_forward``):
+    the norm of each contact's normal + friction force, summed (SCONE's leg load)."""
+    m, feet, total, f6 = gm.mj_model, set(int(g) for g in gm.foot_geoms), 0.0, np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        if c.geom1 in feet or c.geom2 in feet:
+            mujoco.mj_contactForce(m, d, i, f6)
+            total += float(np.linalg.norm(f6[:3]))
+    return total / gm.body_weight
+
+
+def init_state_mjdata(gm: "mdl.GaitModel", cfg: SimConfig) -> mujoco.MjData:
+    """MuJoCo C data of the start state (:func:`initial_data` without the MJX transfer)."""
+    m = gm.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = pose_qpos(gm, cfg.init_pose)
+    d.qvel[:] = 0.0
+    d.qvel[gm.pelvis_qvel[0]] = cfg.init_speed
+    st = cfg.init_state
+    if st is not None:
+        O = mujoco.mjtObj
+        for (name, v), j in zip(st.qpos, _ids_of(m, O.mjOBJ_JOINT, [n for n, _ in st.qpos], "joint(s)")):
+            d.qpos[m.jnt_qposadr[j]] = v
+        for (name, v), j in zip(st.qvel, _ids_of(m, O.mjOBJ_JOINT, [n for n, _ in st.qvel], "joint(s)")):
+            d.qvel[m.jnt_dofadr[j]] = v
+        for (name, v), a in zip(st.activation, _ids_of(m, O.mjOBJ_ACTUATOR, [n for n, _ in st.activation],
+                                                       "muscle(s)")):
+            if m.actuator_actadr[a] >= 0:
+                d.act[m.actuator_actadr[a]] = v
+        if st.contact_load > 0:
+            iz = gm.pelvis_qpos[1]
+
+            def load_at(z):
+                d.qpos[iz] = z
+                mujoco.mj_forward(m, d)
+                return contact_load(gm, d)
+            # SCONE's FixTkState (sconeopensim3/ModelOpenSim3.cpp at 02840feee25d): up in
+            # 0.1-m steps while loaded above the target, down in 0.1-m steps until above it,
+            # then bisection until within 10 % of the target (fix_accuracy 0.1)
+            thr, top = st.contact_load, float(d.qpos[iz])
+            while load_at(top) > thr:
+                top += 0.1
+            bottom = top - 0.1
+            while load_at(bottom) <= thr:
+                bottom -= 0.1
+            for _ in range(100):
+                mid = 0.5 * (top + bottom)
+                f = load_at(mid)
+                if abs(f - thr) / thr <= 0.1:
+                    break
+                if f > thr:
+                    bottom = mid
+                else:
+                    top = mid
+            d.qpos[iz] = mid
+    mujoco.mj_forward(m, d)
+    return d
+
+
 def initial_data(gm: "mdl.GaitModel", cfg: SimConfig) -> mjx.Data:
-    """Start posture ``cfg.init_pose`` with the configured initial forward speed."""
-    qvel = jnp.zeros(gm.mj_model.nv).at[gm.pelvis_qvel[0]].set(cfg.init_speed)
-    return gm.make_data(qpos=pose_qpos(gm, cfg.init_pose), qvel=qvel)
+    """Start posture ``cfg.init_pose`` with the configured initial forward speed, then the
+    named joints, velocities and activations of ``cfg.init_state`` (if any)."""
+    if cfg.init_state is None:
+        qvel = jnp.zeros(gm.mj_model.nv).at[gm.pelvis_qvel[0]].set(cfg.init_speed)
+        return gm.make_data(qpos=pose_qpos(gm, cfg.init_pose), qvel=qvel)
+    return mjx.put_data(gm.mj_model, init_state_mjdata(gm, cfg), impl="jax")
 
 
 def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array):
@@ -184,6 +319,13 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
     mp = jax.tree_util.tree_map(jnp.asarray, gm.muscle_params) if comp else None
     comp_act = jnp.asarray(gm.muscle_act_adr[gm.compliant])
     force_idx = jnp.asarray(gm.compliant_force_ids)
+    if cfg.record_body:
+        present = jnp.asarray(muscle_present(gm), jnp.float32)
+        toes = jnp.asarray(_ids_of(gm.mj_model, mujoco.mjtObj.mjOBJ_BODY, ["toes_r", "toes_l"], "body"))
+        basal_wang = met.WANG2012_BASAL_W_PER_KG * float(np.sum(gm.mj_model.body_mass))
+    push_arm = None
+    if len(cfg.push) == 6:                         # point of application (x, z) in the pelvis frame
+        push_arm = jnp.asarray([cfg.push[4], 0.0, cfg.push[5]], jnp.float32)
 
     def physics(_, x):
         d, lm, mo = x
@@ -193,6 +335,11 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
             if not hcfg.enabled:
                 d = d.replace(xfrc_applied=d.xfrc_applied.at[gm.pelvis_body].set(0.0))
             d = d.replace(xfrc_applied=d.xfrc_applied.at[gm.pelvis_body, 0].add(fx))
+            if push_arm is not None:               # moment of the force about the pelvis COM
+                pb = gm.pelvis_body
+                r = d.xpos[pb] + d.xmat[pb] @ push_arm - d.xipos[pb]
+                d = d.replace(xfrc_applied=d.xfrc_applied.at[pb, 3:].add(
+                    jnp.cross(r, jnp.stack([fx, 0.0 * fx, 0.0 * fx]))))
         if comp:                                   # elastic tendons: fibre state, then force
             lmt, _ = mdl.compliant_mtu(gm, d)
             lm, mo = gm.muscle_model.step(mp, lm, lmt, d.act[comp_act], gm.timestep)
@@ -218,6 +365,10 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
         rate = jnp.sum(met.bhargava2004(mass, u, f.fiber_length, f.fiber_velocity,
                                         f.active_force, f.passive_force).total) + basal
         energy = c.energy + jnp.where(step_ok, rate, 0.0) * cfg.control_dt
+        if cfg.record_body:
+            aux = dict(aux, **body_signals(gm, d_new, toes))
+            aux["body.wang2012_w"] = basal_wang + jnp.sum(present * met.wang2012(
+                mass, u, d_new.act[act_idx], f.fiber_length, f.fiber_velocity, f.tendon_force, f.active_force))
         now_dead = c.alive & ~(finite & upright)
         return _Carry(d, s, cs, c.alive & finite & upright, c.ok & (finite | ~c.alive),
                       jnp.where(now_dead, t, c.t_fall), work, c.k + 1, c.x0, lm, mo, energy), (u, aux)
@@ -232,6 +383,8 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
             muscle_force=s.muscle_force, muscle_power=mdl.muscle_power(gm, c.d), alive=c.alive,
             metabolic_energy=c.energy)
         aux_row = jax.tree_util.tree_map(lambda a: a[-1], aux)
+        if cfg.record_body:                        # the mean power over the record interval
+            aux_row["body.wang2012_w"] = jnp.mean(aux["body.wang2012_w"], axis=0)
         return c, (row, aux_row, c.d.qpos)
 
     return record

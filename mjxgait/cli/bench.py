@@ -20,22 +20,22 @@ only checks the plumbing.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
 import sys
 from pathlib import Path
 
-from mjxgait.benchmarks.c_peer import bench_c, bench_c_closed_loop
-from mjxgait.benchmarks.common import experiment
-from mjxgait.benchmarks.guard import accuracy_guard
-from mjxgait.benchmarks.kernels import DEFAULT_SET, bench_mjx, bench_parts
 from mjxgait.cli.common import run_main, setup_jax_env
+from mjxgait.cli.console import make_parser
+
+#: The overrides of the embedded default config (the benchmark kernels' ``DEFAULT_SET``; a
+#: test keeps them equal), here so that ``--help`` needs no jax.
+DEFAULT_SET = ["controller.arch=muscle8", "harness.enabled=true"]
 
 
-def _main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mjxgait.bench", description=__doc__.split("\n\n")[1])
+def _parser():
+    ap = make_parser("bench", __doc__)
     ap.add_argument("--batch", default="1,16,64", help="comma-separated batch sizes")
     ap.add_argument("--steps", type=int, default=1000, help="physics steps per rollout")
     ap.add_argument("--json", type=Path, default=None, help="write results as JSON here")
@@ -43,9 +43,9 @@ def _main(argv=None) -> int:
     ap.add_argument("--set", dest="overrides", action="append", default=None, metavar="KEY=VALUE",
                     help=f"config overrides (default without --config: {' '.join(DEFAULT_SET)})")
     ap.add_argument("--c-batch", type=int, default=0, help="MuJoCo C baseline batch (0 = largest --batch, max 4096)")
-    ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the MuJoCo C baselines")
     ap.add_argument("--guard", type=int, default=0, help="accuracy guard on N parameter vectors")
-    ap.add_argument("--guard-duration", type=float, default=2.0)
+    ap.add_argument("--guard-duration", type=float, default=2.0, help="simulated seconds of each guard rollout")
     ap.add_argument("--guard-fine-timestep", type=float, default=0.0005,
                     help="physics step of the guard's fine reference [s] (default 0.5 ms)")
     ap.add_argument("--guard-ref", choices=("config", "fast"), default="config",
@@ -62,7 +62,7 @@ def _main(argv=None) -> int:
     ap.add_argument("--stage-steps", type=int, default=300, help="scanned steps per stage timing")
     ap.add_argument("--skip-mjx", action="store_true",
                     help="skip the MJX throughput rows (e.g. a guard-only call; implies --no-baseline)")
-    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--reps", type=int, default=3, help="timed calls per row after the first (the median is reported)")
     ap.add_argument("--against", action="append", default=None, metavar="KEY=VALUE",
                     help="also time the config with these extra overrides (repeatable), alternating "
                          "rep by rep with the plain config at the largest --batch, e.g. "
@@ -72,7 +72,11 @@ def _main(argv=None) -> int:
     ap.add_argument("--devices", type=int, default=1, metavar="N",
                     help="also run each batch sharded over N local devices and report the scaling "
                          "efficiency (on CPU, N virtual devices are created)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def _main(argv=None) -> int:
+    args = _parser().parse_args(argv)
     if args.devices < 1:
         raise SystemExit("error: --devices needs N >= 1")
     setup_jax_env()
@@ -83,6 +87,10 @@ def _main(argv=None) -> int:
     import jax
     import mujoco
 
+    from mjxgait.benchmarks.c_peer import bench_c, bench_c_closed_loop
+    from mjxgait.benchmarks.common import experiment
+    from mjxgait.benchmarks.guard import accuracy_guard
+    from mjxgait.benchmarks.kernels import bench_mjx, bench_parts
     from mjxgait.core._mjx import mjx  # noqa: F401  (quietly: stdout carries the JSON lines)
 
     # the bench default (8-CPG network + harness) applies only to the embedded default config

@@ -1,4 +1,6 @@
-"""Shared command-line plumbing: config arguments and clear error exits."""
+"""Shared command-line plumbing: process settings, config arguments (``--list``), output
+folder checks that create nothing before the work starts, and clear error exits. Imports
+neither jax nor mujoco: every check here runs before those heavy imports."""
 from __future__ import annotations
 
 import argparse
@@ -8,34 +10,66 @@ import sys
 import warnings
 from pathlib import Path
 
+from mjxgait.cli.console import line_progress
+
+
+def cache_dir() -> Path:
+    """The persistent compilation cache of the CLIs: ``$JAX_COMPILATION_CACHE_DIR``, else
+    ``~/.cache/mjxgait/jax``."""
+    return Path(os.environ.get("JAX_COMPILATION_CACHE_DIR") or Path.home() / ".cache" / "mjxgait" / "jax")
+
 
 def setup_jax_env() -> None:
     """Process settings of the command-line mains (never done at ``import mjxgait``): the
     persistent compilation cache, the CPU scheduler fix (SPEC: MJX facts), headless
     rendering (``MUJOCO_GL=egl``, read when mujoco is first imported) and matplotlib's
-    non-interactive backend. Each takes effect only if set before jax / mujoco /
-    matplotlib is imported, and a value the user already set wins."""
+    non-interactive backend. A value the user already set wins. jax reads its environment
+    when it is imported, so if jax is already imported (a notebook, a test) the cache
+    settings are also applied through ``jax.config``."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("MPLBACKEND", "Agg")
     flag = "--xla_cpu_enable_concurrency_optimized_scheduler=false"   # large CPU batches deadlock without it
     if flag not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + flag).strip()
-    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path.home() / ".cache" / "mjxgait" / "jax"))
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(cache_dir()))
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    jax = sys.modules.get("jax")
+    if jax is not None and hasattr(jax, "config") and not jax.config.jax_compilation_cache_dir:
+        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                          float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 
 def add_config_args(ap: argparse.ArgumentParser, config_required: bool) -> None:
-    ap.add_argument("config", nargs=None if config_required else "?", default=None,
+    """CONFIG (required unless ``--list``, see :func:`list_or_require_config`), ``--set``,
+    ``--out`` and ``--list``."""
+    ap.add_argument("config", nargs="?", default=None,
                     help="config name in sweeps/ or path to a TOML file"
-                         + ("" if config_required else " (default: the embedded default)"))
+                         + (" (required unless --list)" if config_required else " (default: the embedded default)"))
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config key, e.g. --set optimizer.population=64 (repeatable)")
     ap.add_argument("--out", type=Path, default=None, help="output folder")
+    ap.add_argument("--list", action="store_true", help="list the configs in sweeps/ and exit")
+    ap.set_defaults(_config_required=config_required)
 
 
-def check_out_dir(out: Path, *, allow_nonempty: bool = False, hint: str = "") -> Path:
+def list_or_require_config(ap: argparse.ArgumentParser, args) -> bool:
+    """True if ``--list`` was given (the list is printed on stdout); an argparse error if
+    the command needs CONFIG and none was given."""
+    if args.list:
+        from mjxgait.cli.configs import config_table
+        print(config_table())
+        return True
+    if args.config is None and getattr(args, "_config_required", False):
+        ap.error("the following arguments are required: config (--list shows the configs)")
+    return False
+
+
+def check_out_dir(out: Path, *, allow_nonempty: bool = False, hint: str = "", create: bool = True) -> Path:
     """Refuse, before any long work, an ``--out`` that is an existing file, a non-empty
-    folder (unless ``allow_nonempty``) or not writable; creates the folder."""
+    folder (unless ``allow_nonempty``) or not writable. ``create``: make the folder now;
+    else only check that it can be made (the command makes it when it writes), so that a
+    command failing in between leaves no empty folder behind."""
     from mjxgait.core.errors import ConfigError
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -43,6 +77,11 @@ def check_out_dir(out: Path, *, allow_nonempty: bool = False, hint: str = "") ->
     if out.is_dir() and not allow_nonempty and any(out.iterdir()):
         raise ConfigError(f"--out {out} is not empty ({', '.join(sorted(x.name for x in out.iterdir())[:4])}"
                           f"{' ...' if len(list(out.iterdir())) > 4 else ''}); {hint or 'choose another --out'}")
+    if not create and not out.is_dir():
+        parent = next((a for a in out.absolute().parents if a.exists()), None)
+        if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+            raise ConfigError(f"--out {out} is not writable ({parent} is not a writable folder)")
+        return out
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / f".mjxgait-write-test-{os.getpid()}"
@@ -53,9 +92,29 @@ def check_out_dir(out: Path, *, allow_nonempty: bool = False, hint: str = "") ->
     return out
 
 
+def check_params_file(path: Path | None) -> None:
+    """A ``--params`` file that does not exist or is not JSON fails here, before any heavy
+    import (its names and bounds are checked once the controller is built)."""
+    if path is None:
+        return
+    from mjxgait.core.errors import ConfigError
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"parameter file not found: {path}")
+    if path.suffix == ".par":            # SCONE .par: checked by mjxgait.core.par_file in load_params
+        return
+    try:
+        json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ConfigError(f"parameter file {path} is not readable JSON ({e})") from None
+
+
 def load_params(spec, path: Path, *, strict: bool = False):
     """Free vector from a named parameter file (:meth:`ParamSpec.load`). A free parameter the
     file lacks takes its default with a warning naming it; with ``strict`` it is an error."""
+    if Path(path).suffix == ".par":      # SCONE's format: names checked, any missing one an error
+        from mjxgait.core.par_file import load_par
+        return load_par(spec, path)
     from mjxgait.core.errors import ConfigWarning
     from mjxgait.core.params import ParamError
     theta = spec.load(path)
@@ -89,21 +148,35 @@ def _warning_printer(original):
     return show
 
 
+def _user_errors() -> tuple:
+    """The exceptions that are the user's input, not a bug: one ``error:`` line each.
+    ``ParamError`` counts only once its module (which imports jax) is loaded."""
+    from mjxgait.core.errors import ConfigError
+    errs = [ConfigError, FileNotFoundError]
+    params = sys.modules.get("mjxgait.core.params")
+    if params is not None:
+        errs.append(params.ParamError)
+    return tuple(errs)
+
+
 def run_main(fn, argv=None) -> int:
-    """Run ``fn(argv)``; turn the expected user errors into one clear line and exit 2, and
-    print warnings as one ``warning:`` line."""
-    from mjxgait.core.errors import ConfigError, ConfigWarning
-    from mjxgait.core.params import ParamError
+    """Run ``fn(argv)``; turn the expected user errors into one clear line and exit 2, print
+    warnings as one ``warning:`` line, and Ctrl-C as one ``[mjxgait] interrupted`` line
+    (exit 130). Off a terminal, progress bars print one line per step. Imports no jax
+    itself, so ``fn`` checks its input and sets the process up before jax is loaded."""
+    from mjxgait.core.errors import ConfigWarning
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), line_progress():
             warnings.simplefilter("always", ConfigWarning)
             warnings.showwarning = _warning_printer(warnings.showwarning)
             return fn(argv) or 0
-    except (ConfigError, ParamError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt as e:
         run_dir = getattr(e, "run_dir", None)      # set by the sweep once its folder exists
         hint = f"; continue with --resume {run_dir}" if run_dir is not None else ""
-        print(f"interrupted{hint}", file=sys.stderr)
+        print(f"[mjxgait] interrupted{hint}", file=sys.stderr)
         return 130
+    except Exception as e:
+        if not isinstance(e, _user_errors()):
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        return 2

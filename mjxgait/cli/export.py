@@ -1,24 +1,44 @@
-"""``python -m mjxgait.export RUN_DIR [--out DIR] [--model NAME|PATH]``: the OpenSim files of a run
-(:func:`mjxgait.output.export.export_run`)."""
+"""``python -m mjxgait.export RUN_DIR [--out DIR] [--model NAME|PATH] [--force]``
+
+Writes the OpenSim files of a run folder (a simulate run, or a sweep's best/): kinematics.mot,
+grf.mot, excitations.sto, activations.sto and grf.xml (mjxgait.output.export.export_run), into
+RUN_DIR or --out. Refuses to overwrite files already there unless --force.
+"""
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from mjxgait.output.export import export_run
+from mjxgait.cli.console import make_parser
+
+#: The files :func:`mjxgait.output.export.export_run` writes (a test keeps the two equal).
+EXPORT_FILES = ("kinematics.mot", "grf.mot", "excitations.sto", "activations.sto", "grf.xml")
+
+
+def _parser():
+    ap = make_parser("export", __doc__)
+    ap.add_argument("run_dir", type=Path, help="a run folder holding trajectory.npz")
+    ap.add_argument("--out", type=Path, default=None, help="output folder (default: RUN_DIR)")
+    ap.add_argument("--model", default="gait2d", help="model name or XML path the run used (default gait2d)")
+    ap.add_argument("--force", action="store_true", help="overwrite OpenSim files already in the output folder")
+    return ap
 
 
 def _main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mjxgait.export", description=__doc__.split("\n\n")[0])
-    ap.add_argument("run_dir", type=Path, help="a run folder holding trajectory.npz")
-    ap.add_argument("--out", type=Path, default=None, help="output folder (default: RUN_DIR)")
-    ap.add_argument("--model", default="gait2d", help="model name or XML path the run used")
-    args = ap.parse_args(argv)
+    args = _parser().parse_args(argv)
     from mjxgait.cli.common import check_out_dir
-    if args.out is not None:
-        check_out_dir(args.out, allow_nonempty=True)
-    for p in export_run(args.run_dir, args.out, model=args.model):
+    from mjxgait.core.errors import ConfigError
+    traj = args.run_dir / "trajectory.npz"
+    if not traj.is_file():
+        raise ConfigError(f"{traj} not found (a simulate run folder, or a sweep's best/)")
+    out = args.out if args.out is not None else args.run_dir
+    check_out_dir(out, allow_nonempty=True, create=False)
+    there = [n for n in EXPORT_FILES if (out / n).exists()]
+    if there and not args.force:
+        raise ConfigError(f"{out} already holds {', '.join(there)}; use --force to overwrite them, "
+                          f"or another --out")
+    from mjxgait.output.export import export_run      # mujoco: after the checks
+    for p in export_run(args.run_dir, out, model=args.model):
         print(p)
     return 0
 

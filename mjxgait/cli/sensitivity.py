@@ -10,7 +10,6 @@ also in the JSON). Progress goes to stderr, a summary to stdout.
 """
 from __future__ import annotations
 
-import argparse
 import fnmatch
 import json
 import math
@@ -19,7 +18,9 @@ import sys
 import time
 from pathlib import Path
 
-from mjxgait.cli.common import add_config_args, check_out_dir, load_params, run_main, setup_jax_env
+from mjxgait.cli.common import (add_config_args, check_out_dir, check_params_file, list_or_require_config,
+                                load_params, run_main, setup_jax_env)
+from mjxgait.cli.console import make_parser
 
 UNITS = {
     "derivative": "measure unit / parameter unit",
@@ -32,8 +33,8 @@ UNITS = {
 }
 
 
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m mjxgait.sensitivity", description=__doc__.split("\n\n")[1])
+def _parser():
+    ap = make_parser("sensitivity", __doc__)
     add_config_args(ap, config_required=True)
     ap.add_argument("--params", type=Path, default=None, help="named parameter JSON (the point)")
     ap.add_argument("--strict", action="store_true", help="a parameter file lacking a free parameter is an error")
@@ -55,7 +56,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--top", type=int, default=10, help="parameters listed per measure")
     ap.add_argument("--batch", type=int, default=32, help="rollouts (es) or jvps (fwd) per compiled call")
     ap.add_argument("--force", action="store_true", help="write into a non-empty --out folder")
-    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--no-figures", action="store_true", help="skip the heat map sensitivity.png")
     ap.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return ap
 
@@ -136,17 +137,24 @@ def _num(x) -> str:
 
 
 def _main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    setup_jax_env()
+    ap = _parser()
+    args = ap.parse_args(argv)
+    if list_or_require_config(ap, args):
+        return 0
     from mjxgait.core.errors import ConfigError
-    from mjxgait.core.runinfo import Progress, r4
     from mjxgait.scenario.config import load_config
-    from mjxgait.scenario.sensitivity_problem import build_problem
 
-    # every check that can fail comes before the first compile
+    # every check that can fail comes before the first compile, those of the command line
+    # before jax is imported; the output folder is made only when there is a result
     _check_numbers(args)
     cfg = load_config(args.config, args.overrides)
+    check_params_file(args.params)
     out = args.out or Path("runs") / f"sensitivity-{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    check_out_dir(out, allow_nonempty=args.force, hint="use --force to overwrite it, or another --out",
+                  create=False)
+    setup_jax_env()
+    from mjxgait.core.runinfo import Progress, r4
+    from mjxgait.scenario.sensitivity_problem import build_problem
     pb = build_problem(cfg, _split([args.measures]) if args.measures is not None else None)
     names, spec = pb.names, pb.ex.spec
     if args.params is not None:
@@ -162,7 +170,6 @@ def _main(argv=None) -> int:
     if not wrt:
         raise ConfigError("no parameter left to differentiate (--wrt selects only inert ones)")
     fd_idx = _match(_split(args.fd_check), names, "--fd-check") if args.fd_check else []
-    check_out_dir(out, allow_nonempty=args.force, hint="use --force to overwrite it, or another --out")
 
     say = Progress(args.quiet)
     for n in pb.inert:
@@ -176,6 +183,7 @@ def _main(argv=None) -> int:
     t0 = time.perf_counter()
     res, est, reason = _estimate(pb, theta, wrt, fd_idx, args, say)
     doc = _document(pb, theta, wrt, fd_idx, res, est, reason, args, source, time.perf_counter() - t0)
+    out.mkdir(parents=True, exist_ok=True)
     _write(out, doc, pb, args)
     for n in doc["notes"]:
         print(f"warning: {n}", file=sys.stderr)

@@ -12,7 +12,6 @@ default (a small sweep that finishes in minutes on a laptop CPU).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -20,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mjxgait.cli.common import add_config_args, check_out_dir, load_params, run_main, setup_jax_env
+from mjxgait.cli.common import add_config_args, check_out_dir, list_or_require_config, load_params, run_main, setup_jax_env
+from mjxgait.cli.console import make_parser
 
 
 def _refine(cfg, ex, theta, quiet, rs=None):
@@ -69,8 +69,8 @@ def _refine(cfg, ex, theta, quiet, rs=None):
     return (np.asarray(rr.theta) if rr.improved else theta), info
 
 
-def _main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mjxgait.sweep", description=__doc__.split("\n\n")[1])
+def _parser():
+    ap = make_parser("sweep", __doc__)
     add_config_args(ap, config_required=False)
     ap.add_argument("--resume", type=Path, default=None, metavar="DIR",
                     help="continue a killed run from DIR/checkpoint.npz (uses DIR/config.toml)")
@@ -83,18 +83,21 @@ def _main(argv=None) -> int:
                          "overrides optimizer.devices; the population must be a multiple of N; "
                          "a resume may change it). On CPU, virtual devices need XLA_FLAGS="
                          "--xla_force_host_platform_device_count=N")
+    return ap
+
+
+def _main(argv=None) -> int:
+    ap = _parser()
     args = ap.parse_args(argv)
+    if list_or_require_config(ap, args):
+        return 0
     if args.devices is not None:
         args.overrides = list(args.overrides) + [f"optimizer.devices={args.devices}"]
-    setup_jax_env()
     from mjxgait.scenario.config import ConfigError, load_config, to_toml
-    from mjxgait.scenario.experiment import build_experiment
-    from mjxgait.search.checkpoint import CheckpointError, read_checkpoint_meta
-    from mjxgait.search.cmaes import CMAConfig
-    from mjxgait.core.runinfo import Progress
 
+    # the command line's checks first, before jax is imported; the run folder is made only
+    # once every check passed
     t0 = time.perf_counter()
-    say = Progress(args.quiet)
     if args.resume is not None:
         out = args.resume
         if not (out / "config.toml").is_file() or not (out / "checkpoint.npz").is_file():
@@ -102,17 +105,25 @@ def _main(argv=None) -> int:
         if args.config is not None:
             raise ConfigError("--resume takes its config from the run folder; drop CONFIG")
         cfg = load_config(out / "config.toml", args.overrides)
-        try:
-            saved = read_checkpoint_meta(out / "checkpoint.npz")
-        except CheckpointError as e:
-            raise ConfigError(str(e)) from None
         check_out_dir(out, allow_nonempty=True)
     else:
         cfg = load_config(args.config, args.overrides)
         out = args.out or Path("runs") / f"{cfg.name}-{time.strftime('%Y%m%d-%H%M%S')}"
         if (out / "checkpoint.npz").exists():
             raise ConfigError(f"{out} already holds a run; use --resume {out} or another --out")
-        check_out_dir(out, allow_nonempty=args.force, hint="use --force to start a run there, or another --out")
+        check_out_dir(out, allow_nonempty=args.force, hint="use --force to start a run there, or another --out",
+                      create=False)
+    setup_jax_env()
+    from mjxgait.scenario.experiment import build_experiment
+    from mjxgait.search.checkpoint import CheckpointError, read_checkpoint_meta
+    from mjxgait.search.cmaes import CMAConfig
+    from mjxgait.core.runinfo import Progress
+    say = Progress(args.quiet)
+    if args.resume is not None:
+        try:
+            saved = read_checkpoint_meta(out / "checkpoint.npz")
+        except CheckpointError as e:
+            raise ConfigError(str(e)) from None
     o = cfg.optimizer
     if o.devices < 0:
         raise ConfigError(f"optimizer.devices must be >= 0 (0 = all local devices), got {o.devices}")
@@ -133,6 +144,7 @@ def _main(argv=None) -> int:
         if not ex.shipped_params_path().is_file():
             raise ConfigError(f"optimizer.init = 'shipped' but {ex.shipped_params_path()} does not exist")
         theta0 = load_params(ex.spec, ex.shipped_params_path())
+    out.mkdir(parents=True, exist_ok=True)
     (out / "config.toml").write_text(to_toml(cfg))
     try:
         return _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0)
@@ -184,7 +196,7 @@ def _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0) -> int:
         refine_info = {"class": rs["class"], "steps": 0,
                        "note": "off by default for this problem class (docs/gradients.md)"}
     say("evaluating the best parameters in full (-> best/)")
-    ev = evaluate_one(ex, theta, say=say)
+    ev = evaluate_one(ex, theta, say=say, cached=True)
     from mjxgait.core.versions import installed_versions
     best_params = ex.spec.save(out / "best_params.json", theta, fitness=ev["fitness"],
                                config=cfg.name, generations=res.generations,
@@ -207,6 +219,8 @@ def _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0) -> int:
         "history": "history.csv", "best_dir": "best",
         "seed": cfg.seed, "code_version": code_version(), "versions": installed_versions(),
         "units": SWEEP_UNITS,
+        "search_best_score": res.best_fitness, "fitness_direction": "higher is better",
+        "best_score_note": _rescored_note(cfg, res, refine_info, ev["fitness"]), "verdict": best["verdict"],
     })
     (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
     if not args.quiet:
@@ -214,7 +228,30 @@ def _run(args, cfg, cma, n_dev, out, say, ex, theta0, t0) -> int:
         print(f"[mjxgait] best score {r4(summary['best_score'])} after {res.generations} generations "
               f"({summary['wall_s']:.0f} s): distance {r4(g['distance_m'])} m, fell={g['fell']}, "
               f"xcorr {r4(g['xcorr'])} -> {out / 'summary.json'}")
+        print(f"[mjxgait] {summary['best_score_note']}")
+        print(f"[mjxgait] verdict on the best: {best['verdict']}")
     return 0
+
+
+def _rescored_note(cfg, res, refine_info, final: float) -> str:
+    """Why the sweep's final best score differs from its progress bar's: what the final
+    re-evaluation is, how the search had scored its best, and which way is better."""
+    from mjxgait.core.runinfo import r4
+    from mjxgait.search.fidelity import active_stages
+    o, fid = cfg.objective, cfg.optimizer.fidelity
+    how = [f"in a batch of {res.population} candidates, which need not round exactly as a lone rollout"]
+    if o.robust_starts > 1:
+        how.append(f"as the {o.robust_reduce} over {o.robust_starts} starts with forward speed offsets "
+                   f"within +-{o.robust_speed:g} m/s")
+    stages, _ = active_stages(fid.stages_s, fid.keep, cfg.duration_s)
+    if stages:
+        how.append(f"through the multi-fidelity stages ending at {', '.join(f'{t:g}' for t in stages)} s")
+    refined = refine_info is not None and bool(refine_info.get("improved"))
+    same = final is not None and r4(final) == r4(res.best_fitness)
+    return (f"best score {r4(final)} = the best parameters{', after gradient refinement,' if refined else ''} "
+            f"re-evaluated alone (one {cfg.duration_s:g}-s rollout from the nominal start); the progress "
+            f"bar's {r4(res.best_fitness)}{' (the same)' if same else ''} is the search's score of its best"
+            f"{' before refinement' if refined else ''} ({'; '.join(how)}). Fitness: higher is better")
 
 
 def main(argv=None) -> int:

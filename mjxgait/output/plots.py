@@ -237,42 +237,155 @@ def muscles(t, excitation, activation, path) -> Path:
 
 SIGNAL_TITLES = {"rg": "RG (rhythm-generator half-centres)", "pf": "PF (pattern-formation neurons)",
                  "mn": "MN (motoneuron pools)"}
+SIGNAL_SHORT = {"rg": "RG", "pf": "PF", "mn": "MN"}
 
 
-def controller_signals(t, aux: dict, path, cpg_names=None) -> Path | None:
+def _signal_layers(t, aux: dict) -> dict:
+    """{key: (T, legs, n_cpg, halves)} of the recorded RG / PF / MN outputs; an unknown
+    layout becomes (T, 1, n, 1) (one panel, numbered curves)."""
+    out = {}
+    for k in ("rg", "pf", "mn"):
+        if k in aux:
+            a = np.asarray(aux[k], np.float64)
+            if a.ndim != 4 or a.shape[1] != 2 or a.shape[3] != 2:
+                a = a.reshape(len(t), 1, -1, 1)
+            out[k] = a
+    return out
+
+
+def signal_cycles(t, aux: dict, *, skip_cycles: int = 1) -> np.ndarray:
+    """Cycle starts [s] of the spinal rhythm: upward median crossings of the right leg's first
+    CPG (the hip CPG), RG flexor minus extensor output; the first ``skip_cycles`` cycles
+    (the start transient) are dropped. Empty without an RG or a rhythm."""
+    from mjxgait.analysis.rhythm import upward_crossings
+
+    rg = aux.get("rg")
+    if rg is None:
+        return np.zeros(0)
+    rg = np.asarray(rg, np.float64)
+    if rg.ndim != 4 or rg.shape[3] != 2 or len(t) < 3:
+        return np.zeros(0)
+    x = rg[:, 0, 0, 0] - rg[:, 0, 0, 1]
+    tc = upward_crossings(x, float(t[1] - t[0]), t0=float(t[0]))
+    return tc[skip_cycles:]
+
+
+def regular_cycles(starts, min_len: float = 0.0) -> list[tuple[float, float]]:
+    """(start, end) of the cycles between successive ``starts`` whose length is within
+    2/3 … 3/2 of the median and at least ``min_len``: a stop of the rhythm (a freeze), a
+    missed onset or noise is no cycle."""
+    starts = np.asarray(starts, np.float64)
+    if len(starts) < 2:
+        return []
+    d = np.diff(starts)
+    med = float(np.median(d))
+    if med < min_len:
+        return []
+    return [(float(a), float(b)) for a, b, x in zip(starts[:-1], starts[1:], d)
+            if 2 / 3 * med <= x <= 1.5 * med]
+
+
+def cycle_average(t, x, cycles, n: int = 101):
+    """Mean and SD over ``cycles`` ((start, end) pairs [s]) of ``x`` (T, ...), each cycle
+    resampled onto ``n`` phase points in [0, 1]: -> (phase (n,), mean (n, ...), sd (n, ...))."""
+    t = np.asarray(t, np.float64)
+    x = np.asarray(x, np.float64)
+    flat = x.reshape(len(t), -1)
+    u = np.linspace(0.0, 1.0, n)
+    cyc = []
+    for a, b in cycles:
+        tt = a + u * (b - a)
+        cyc.append(np.stack([np.interp(tt, t, flat[:, j]) for j in range(flat.shape[1])], -1))
+    cyc = np.asarray(cyc).reshape(len(cyc), n, *x.shape[1:])
+    return u, cyc.mean(0), cyc.std(0)
+
+
+def controller_signals(t, aux: dict, path, cpg_names=None, *, cycles: int = 3,
+                       window: tuple[float, float] | None = None) -> Path | None:
     """RG / PF / MN outputs [1] of the spinal network (Fig. 5.13, 5.17), if recorded: one
-    row per layer, one column per leg; each CPG (``cpg_names``, e.g. hip, knee, ankle) has
-    one colour, its flexor half solid and its extensor half dashed. ``aux[k]`` is
-    (T, 2 legs, n_cpg, 2 [flexor, extensor])."""
-    keys = [k for k in ("rg", "pf", "mn") if k in aux]
-    if not keys:
+    row per layer. Left: the right and the left leg over a window of a few cycles (default
+    the last ``cycles`` complete cycles of the rhythm, :func:`signal_cycles`; ``window`` =
+    (t0, t1) [s] chooses another; the whole run when it has fewer than ``cycles`` + 1
+    cycles). Right: the mean cycle of each leg over all cycles after the first, 0 % at the
+    right hip CPG's flexor onset, ± SD shaded. Each CPG (``cpg_names``) has one colour,
+    its flexor half solid and its extensor half dashed; one legend below the panels.
+    ``aux[k]`` is (T, 2 legs, n_cpg, 2 [flexor, extensor])."""
+    layers = _signal_layers(t, aux)
+    if not layers:
         return None
-    fig, axes = plt.subplots(len(keys), 2, figsize=(12, 2.5 * len(keys) + 0.6), sharex=True, squeeze=False)
+    t = np.asarray(t, np.float64)
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+    starts = signal_cycles(t, aux)
+    cyc = regular_cycles(starts, min_len=10 * dt)          # >= 10 samples a cycle: no noise
+    have_cycles = len(cyc) >= 2
+    if window is not None:
+        w0, w1 = float(window[0]), float(window[1])
+        what = f"{w0:g}–{w1:g} s"
+    elif have_cycles and len(starts) >= cycles + 1:
+        w0, w1 = float(starts[-1 - cycles]), float(starts[-1])
+        what = f"the last {cycles} cycles ({w0:.1f}–{w1:.1f} s)"
+    else:
+        w0, w1 = float(t[0]), float(t[-1])
+        what = f"the whole run ({w1 - w0 + dt:.1f} s)"
+    sel = (t >= w0 - 1e-9) & (t <= w1 + 1e-9)
+    keys = list(layers)
+    legs = max(a.shape[1] for a in layers.values())
+    cols = legs + (legs if have_cycles else 0)
+    ratios = [2.2] * legs + ([1.0] * legs if have_cycles else [])
+    fig, axes = plt.subplots(len(keys), cols, figsize=(3.4 * sum(ratios) + 0.6, 2.3 * len(keys) + 1.5),
+                             squeeze=False, layout="constrained", gridspec_kw={"width_ratios": ratios})
+    handles = {}
+    ref_name = (list(cpg_names)[0] if cpg_names else "first CPG's")
     for r, k in enumerate(keys):
-        a = np.asarray(aux[k])
-        if a.ndim != 4 or a.shape[1] != 2 or a.shape[3] != 2:       # unknown layout: flat, numbered
-            a = a.reshape(len(t), 1, -1, 1)
+        a = layers[k]
         n_cpg = a.shape[2]
-        names = list(cpg_names) if cpg_names is not None and len(cpg_names) == n_cpg else [f"cpg{i}" for i in range(n_cpg)]
-        for leg in range(a.shape[1]):
-            ax = axes[r, leg]
-            for c in range(n_cpg):
-                for h in range(a.shape[3]):
-                    half = ("flexor", "extensor")[h] if a.shape[3] == 2 else ""
-                    ax.plot(t, a[:, leg, c, h], color=f"C{c % 10}", ls="-" if h == 0 else "--", lw=0.9,
-                            label=f"{names[c]} {half}".strip())
+        names = (list(cpg_names) if cpg_names is not None and len(cpg_names) == n_cpg
+                 else [f"cpg{i}" for i in range(n_cpg)])
+        if have_cycles:
+            u, mean, sd = cycle_average(t, a, cyc)
+            lo, hi = float(np.min(a)), float(np.max(a))
+            sd_lo, sd_hi = np.maximum(mean - sd, lo), np.minimum(mean + sd, hi)
+        for leg in range(legs):
             side = ("right", "left")[leg] if a.shape[1] == 2 else "all"
-            ax.set_title(f"{SIGNAL_TITLES.get(k, k)}, {side} leg", fontsize=9)
-            ax.set_ylabel("output [1]")
-            ax.grid(alpha=0.3)
-        axes[r, 0].legend(fontsize=6, ncol=min(n_cpg, 4), loc="upper right")
-        if a.shape[1] == 1:
-            axes[r, 1].set_visible(False)
-    for ax in axes[-1]:
-        ax.set_xlabel("time [s]")
-    fig.suptitle("spinal network signals (solid: flexor, dashed: extensor)", fontsize=10)
-    return _save(fig, path)
+            panels = [(axes[r, leg], t[sel], a[sel, leg], None)]
+            if have_cycles:
+                panels.append((axes[r, legs + leg], 100 * u, mean[:, leg], (sd_lo[:, leg], sd_hi[:, leg])))
+            for p, (ax, x, y, s) in enumerate(panels):
+                for c in range(n_cpg):
+                    for h in range(a.shape[3]):
+                        half = ("flexor", "extensor")[h] if a.shape[3] == 2 else ""
+                        lab = f"{names[c]} {half}".strip()
+                        (ln,) = ax.plot(x, y[:, c, h], color=f"C{c % 10}", ls="-" if h == 0 else "--",
+                                        lw=1.0, label=lab)
+                        handles.setdefault(lab, ln)
+                        if s is not None:
+                            ax.fill_between(x, s[0][:, c, h], s[1][:, c, h],
+                                            color=f"C{c % 10}", alpha=0.12, lw=0)
+                ax.grid(alpha=0.3)
+                ax.set_ylabel("output [1]")
+                if p == 0:
+                    ax.set_title(f"{SIGNAL_TITLES.get(k, k)}, {side} leg", fontsize=9)
+                    if r == len(keys) - 1:
+                        ax.set_xlabel("time [s]")
+                else:
+                    ax.set_title(f"{SIGNAL_SHORT.get(k, k)}, {side} leg, mean cycle", fontsize=9)
+                    ax.set_xlim(0, 100)
+                    if r == len(keys) - 1:
+                        ax.set_xlabel(f"cycle [% from right {ref_name} RG flexor onset]")
+        for leg in range(a.shape[1], legs):
+            axes[r, leg].set_visible(False)
+            if have_cycles:
+                axes[r, legs + leg].set_visible(False)
+    avg = (f"; right: mean ± SD of {len(cyc)} cycles (mean period "
+           f"{np.mean([b - a for a, b in cyc]):.2f} s)" if have_cycles else "")
+    fig.suptitle(f"spinal network signals over {what}{avg}", fontsize=10)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center",
+               ncol=min(len(handles), 8), fontsize=7, frameon=False)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 __all__ = ["score_history", "joint_angles", "ground_forces", "pelvis", "muscles",
-           "controller_signals", "phase_diagrams", "segment_frequencies", "MUSCLE_NAMES"]
+           "controller_signals", "signal_cycles", "regular_cycles", "cycle_average", "phase_diagrams", "segment_frequencies", "MUSCLE_NAMES"]

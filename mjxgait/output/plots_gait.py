@@ -1,5 +1,10 @@
-"""Figures of the robust gait measures (mjxgait issue 12): vGRF against the human
-reference and a gait diagram. numpy arrays of ONE candidate (no batch axis), one PNG each.
+"""Figures of the robust gait measures: vGRF against the human reference and a gait
+diagram. numpy arrays of ONE candidate (no batch axis), one PNG each.
+
+A stride starts at initial contact, the rising edge of the robust stance of
+:mod:`mjxgait.analysis.gait_events` (called ``hs`` there): the first contact of any part of
+the foot. It is a heel strike only where the heel lands first, so the figures say "initial
+contact", and say so when the heel never carries load.
 """
 from __future__ import annotations
 
@@ -18,10 +23,12 @@ FOOT = ("right", "left")
 
 
 def grf_vs_reference(m, ref, path) -> Path:
-    """Per-foot vGRF [BW] (a) over the gait cycle (heel strike to heel strike, mean over
-    strides) and (b) over stance (heel strike to toe-off) against the human reference mean
-    +- SD (``grf.vertical_r`` of ``ref``, a ``Reference``; its stance = phase < toe_off_frac).
-    ``m``: one candidate's ``GaitMeasures`` (numpy)."""
+    """Per-foot vGRF [BW] (a) over the gait cycle (initial contact to initial contact, mean
+    over strides) and (b) over stance (initial contact to toe-off) against the human
+    reference mean +- SD (``grf.vertical_r`` of ``ref``, a ``Reference``; its stance = phase <
+    toe_off_frac; the human cycle starts at heel strike). ``m``: one candidate's
+    ``GaitMeasures`` (numpy); its ``heel_loading`` (share of stance with the heel loaded)
+    says whether the heel takes part at all."""
     i = ref.index("grf.vertical_r")
     rm, rs = np.asarray(ref.mean[i], float), np.nan_to_num(np.asarray(ref.std[i], float))
     ph = 100 * np.asarray(ref.phase)
@@ -31,8 +38,8 @@ def grf_vs_reference(m, ref, path) -> Path:
     ax[0].plot(ph, rm, "k-", lw=1.5, label="human mean")
     for s in (0, 1):
         ax[0].plot(100 * np.arange(cyc.shape[1]) / cyc.shape[1], cyc[s], f"C{s}-", label=f"sim {FOOT[s]}")
-    ax[0].set(xlabel="gait cycle [% from heel strike]", ylabel="vertical GRF [body weights]",
-              title="vGRF over the gait cycle (aligned at heel strike)")
+    ax[0].set(xlabel="gait cycle [% from initial contact]", ylabel="vertical GRF [body weights]")
+    ax[0].set_title("vGRF over the gait cycle, from initial contact", fontsize=10)
     to = ref.toe_off_frac if np.isfinite(ref.toe_off_frac) else 0.62
     sel = np.asarray(ref.phase) < to
     u_ref = 100 * np.asarray(ref.phase)[sel] / to
@@ -48,19 +55,35 @@ def grf_vs_reference(m, ref, path) -> Path:
             if np.isfinite(pk[s, j]):
                 k = np.nonzero(win)[0][np.argmin(np.abs(g[s][win] - pk[s, j]))]
                 ax[1].plot(u[k], g[s, k], f"C{s}o", ms=4)
-    ax[1].set(xlabel="stance [% from heel strike to toe-off]", ylabel="vertical GRF [body weights]",
-              title="stance-normalised vGRF (peaks 0-50/50-100 %, trough 30-70 %)")
+    ax[1].set(xlabel="stance [% from initial contact to toe-off]", ylabel="vertical GRF [body weights]")
+    ax[1].set_title("vGRF over stance (dots: peaks in 0–50 and 50–100 %,\ntrough in 30–70 %)",
+                    fontsize=10)
     for a in ax:
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
+    fig.suptitle(_contact_note(m), fontsize=9)
     return _save(fig, path)
+
+
+def _contact_note(m) -> str:
+    """What initial contact is in this run: the human cycle starts at heel strike; say when
+    the simulated heel never, or only partly, carries load."""
+    hl = np.asarray(getattr(m, "heel_loading", np.full(2, np.nan)), float)
+    base = "simulated strides start at initial contact, the human reference at heel strike"
+    if not np.all(np.isfinite(hl)):
+        return base
+    if np.all(hl == 0):
+        return base + "; the simulated heel never carries load (forefoot contact)"
+    pct = [f"{100 * x:.1f}" if 0 < x < 0.1 else f"{100 * x:.0f}" for x in hl]
+    return base + f"; heel loaded in {pct[0]} % / {pct[1]} % of stance (right / left)"
 
 
 def gait_diagram(t, grf_heel, grf_toe, alive, path, *, on: float = 0.05, off: float = 0.02,
                  raw_threshold: float = 1e-3, skip_s: float = 0.0) -> Path:
     """Stance bars per foot over time (robust stance: hysteresis, bounce / tap / 0.2-s swing
-    rules of ``mjxgait.analysis.gait_events``), raw contact onsets as ticks (chatter), heel strikes
-    as triangles. t (T,) [s]; grf_heel, grf_toe (T, 2) [BW]; alive (T,)."""
+    rules of ``mjxgait.analysis.gait_events``), loaded samples as ticks above the bars and raw
+    contact onsets as crosses below (chatter). t (T,) [s]; grf_heel, grf_toe (T, 2) [BW];
+    alive (T,)."""
     t = np.asarray(t, float)
     dt = float(t[1] - t[0])
     f = np.asarray(grf_heel, float) + np.asarray(grf_toe, float)

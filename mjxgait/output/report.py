@@ -1,5 +1,12 @@
 """Evaluate ONE parameter set in full and write what a person looks at: ``summary.json``
-(SPEC contract of ``simulate``), ``trajectory.npz``, figures and a video.
+(SPEC contract of ``simulate``), ``trajectory.npz``, figures and a video, and the one-line
+verdict of a run (:func:`verdict`: walks or falls, how many acceptance bands pass).
+
+In ``summary.json`` each acceptance band of ``gait.acceptance`` names its value after what
+it measures (``{"speed_m_s": 1.2, "band": [1.0, 1.5], "result": "pass", "pass": true}``,
+``no_fall``: ``{"fell": false, "required": false, ...}``); a band the run cannot measure
+(no stride in a short run) has ``"result": "not measurable"`` and ``"pass": null``.
+``summary["bands"]`` lists the band names by result.
 """
 from __future__ import annotations
 
@@ -83,16 +90,44 @@ def cpg_frequency(ex: Experiment, aux: dict, theta_full: np.ndarray, skip: int) 
     return float("nan") if f is None else f
 
 
-def evaluate_one(ex: Experiment, theta, say=None) -> dict:
+def program_fingerprint(ex: Experiment) -> str | None:
+    """What the compiled rollout of ``ex`` depends on beyond the code, for the program cache
+    of :func:`mjxgait.core.runinfo.compile_step`: the resolved config, the rollout settings
+    and the bytes of every file a config value names. None (no caching) for a model outside
+    the package's ``models/`` folder, whose included files the cache could not watch. Only
+    for an ``ex`` straight from ``build_experiment(ex.cfg)``."""
+    import hashlib
+    from mjxgait.core.resources import models_dir
+    from mjxgait.scenario.config import to_toml
+    m = Path(ex.cfg.model)
+    if m.suffix == ".xml" or m.is_absolute() or len(m.parts) > 1:
+        if m.resolve().parent != models_dir().resolve():
+            return None
+
+    def strings(v):
+        if isinstance(v, dict):
+            return [x for w in v.values() for x in strings(w)]
+        if isinstance(v, (list, tuple)):
+            return [x for w in v for x in strings(w)]
+        return [v] if isinstance(v, str) and v else []
+    files = sorted({Path(v) for v in strings(ex.cfg.to_dict()) if Path(v).is_file()})
+    named = "".join(f"\n{f}: {hashlib.sha256(f.read_bytes()).hexdigest()}" for f in files)
+    return to_toml(ex.cfg) + "\n" + repr(ex.sim_cfg) + named
+
+
+def evaluate_one(ex: Experiment, theta, say=None, *, cached: bool = False) -> dict:
     """Roll out one free vector and compute everything reported. Returns numpy arrays.
-    ``say``: a :class:`mjxgait.core.runinfo.Progress` to report compiling / simulating / scoring."""
+    ``say``: a :class:`mjxgait.core.runinfo.Progress` to report compiling / simulating / scoring.
+    ``cached``: reuse the compiled rollout from the program cache when it holds it (only for
+    an ``ex`` straight from ``build_experiment(ex.cfg)``, as the CLIs build it)."""
     from mjxgait.core import runinfo
     theta = jnp.asarray(theta, jnp.float32)[None]
     say = say or runinfo.Progress(quiet=True)
     fn = ex.evaluate_jit
-    if not say.quiet:           # compile apart from the run, to say where the time goes
+    fingerprint = program_fingerprint(ex) if cached else None
+    if not say.quiet or fingerprint is not None:   # compile apart from the run, to say where the time goes
         fn = runinfo.compile_step(say, f"the {ex.cfg.controller.arch} rollout of {ex.cfg.name} "
-                                  f"({ex.cfg.duration_s:g} s)", fn, theta)
+                                  f"({ex.cfg.duration_s:g} s)", fn, theta, fingerprint=fingerprint)
     with say.step(f"simulating {ex.cfg.duration_s:g} s"):
         res, fit, terms = jax.block_until_ready(fn(theta))
     say("scoring (gait events, cross-correlation with the reference)")
@@ -147,10 +182,14 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
         "work_pos_j": float(m.work_pos_j),
     }
     if "gait_summary" in ev:          # robust events replace the chatter-prone IC ones
-        g = ev["gait_summary"]
+        g = dict(ev["gait_summary"])
+        g["acceptance"] = named_bands(g["acceptance"])
         summary.update(gait=g, period_s=g["period_s"], cadence_steps_min=g["cadence_steps_min"],
                        stride_length_m=g["stride_length_m"], double_support=g["double_support"],
-                       n_strides=g["n_strides"][0])
+                       n_strides=g["n_strides"][0], bands=band_results(g["acceptance"]))
+    if getattr(ex.cfg.sim, "scone_measure", ""):       # SCONE's objective (issue 23)
+        from mjxgait.analysis import scone_measure
+        summary["scone"] = scone_measure.from_rollout(ex, res)
     np.savez_compressed(
         out / "trajectory.npz", t=tr.t, pelvis_x=tr.pelvis_pos[:, 0], pelvis_z=tr.pelvis_pos[:, 1],
         pelvis_vx=tr.pelvis_vel[:, 0], pelvis_vz=tr.pelvis_vel[:, 1], trunk_angle=tr.trunk_angle,
@@ -208,8 +247,73 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
         if err:
             summary["video_error"] = err
     summary = clean_json({**summary, **(extra or {})})
+    summary["verdict"] = verdict(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
     return summary
+
+
+def named_bands(acc: dict) -> dict:
+    """An :func:`mjxgait.analysis.gait.acceptance` dict -> its ``summary.json`` form (module
+    docstring): each value keyed by its measure, ``result`` pass / fail / not measurable
+    (a value of None, e.g. no stride; a per-foot list with a failing foot fails), ``pass``
+    None when not measurable. ``all_pass`` is kept."""
+    out = {}
+    for name, item in acc.items():
+        if not isinstance(item, dict):
+            out[name] = item
+            continue
+        if name == "no_fall":
+            out[name] = {"fell": item["value"], "required": False,
+                         "result": "pass" if item["pass"] else "fail", "pass": bool(item["pass"])}
+            continue
+        key = gait.BANDS[name][0] if name in gait.BANDS else "value"
+        v, (lo, hi) = item["value"], item["band"]
+        vals = v if isinstance(v, list) else [v]
+        outside = any(x is not None and ((lo is not None and x < lo) or (hi is not None and x > hi))
+                      for x in vals)
+        unknown = not vals or any(x is None for x in vals)
+        result = "fail" if outside else "not measurable" if unknown else "pass"
+        out[name] = {key: v, "band": [lo, hi], "result": result,
+                     "pass": None if result == "not measurable" else result == "pass"}
+    return out
+
+
+def band_results(named: dict) -> dict:
+    """{"pass": [...], "fail": [...], "not_measurable": [...]} band names of :func:`named_bands`."""
+    res = {"pass": [], "fail": [], "not_measurable": []}
+    for name, item in named.items():
+        if isinstance(item, dict):
+            res[item["result"].replace(" ", "_")].append(name)
+    return res
+
+
+def verdict(summary: dict, *, max_names: int = 6) -> str:
+    """One line on a run's ``summary`` (as :func:`write_outputs` writes it): ``walks 20 s
+    (27.1 m, 1.36 m/s), 13 of 26 bands pass (failing: knee_lr_flexion, corr_ankle, ...)``,
+    ``falls at 2.6 s of 20 s, ...``, ``stands 20 s without walking (0.05 m), ...`` (under
+    0.1 m and 0.2 m/s) or ``fails: non-finite state``; bands the run cannot measure are
+    counted apart."""
+    dur, dist = summary["duration_s"], summary.get("distance_m")
+    if summary.get("failed") or dist is None:
+        head = "fails: non-finite state (the simulation blew up)"
+    elif summary.get("fell"):
+        head = f"falls at {summary['fall_time_s']:.3g} s of {dur:g} s"
+    elif abs(dist) < max(0.1, 0.2 * dur):           # under 0.1 m and 0.2 m/s: not walking
+        head = f"stands {dur:g} s without walking ({dist:.2g} m)"
+    else:
+        head = (f"{'walks' if dist > 0 else 'walks backwards'} {dur:g} s "
+                f"({dist:.3g} m, {summary['speed_m_s']:.3g} m/s)")
+    b = summary.get("bands")
+    if not b:
+        return head
+    n = sum(len(v) for v in b.values())
+    text = f"{head}, {len(b['pass'])} of {n} bands pass"
+    if b["not_measurable"]:
+        text += f", {len(b['not_measurable'])} not measurable"
+    if b["fail"]:
+        more = ", ..." if len(b["fail"]) > max_names else ""
+        text += f" (failing: {', '.join(b['fail'][:max_names])}{more})"
+    return text
 
 
 def clean_json(x):

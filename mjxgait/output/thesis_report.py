@@ -136,6 +136,23 @@ def thesis_markdown(doc: dict) -> str:
     return "\n".join(L) + "\n"
 
 
+def _m_s(x) -> str:
+    return "n/a" if x is None else f"{x:.2f} m/s"
+
+
+def experiment_title(name: str, d: dict, gait: str) -> str:
+    """The title of ``fog_speed.png`` / ``init_speed.png``: the command given and what the run
+    measured (``d``: the experiment's entry of thesis.json), never an outcome it did not show
+    (a "freeze" where the gait kept walking)."""
+    fell = f"fell at {d['fall_time_s']:.2f} s" if d.get("fall_time_s") is not None else "fell"
+    if name == "fog":
+        what = fell if d["fell"] else (f"speed {_m_s(d.get('speed_before_m_s'))} before, "
+                                       f"{_m_s(d.get('speed_frozen_m_s'))} while commanded")
+        return f"freeze command (θ_MLR = 5) on {gait}: {what}"
+    what = fell if d["fell"] else f"steady speed {_m_s(d.get('speed_steady_m_s'))}"
+    return f"CPG release from standing on {gait}: {what}"
+
+
 def thesis_figures(doc: dict, out: Path) -> list[Path]:
     """fog_speed.png, init_speed.png and dose_response.png (those whose experiment ran)."""
     import matplotlib
@@ -152,10 +169,9 @@ def thesis_figures(doc: dict, out: Path) -> list[Path]:
         ax.plot(t, v, color="C0", label="pelvis speed, trailing 1-s mean")
         if name == "fog":
             ax.axvspan(d["t_on"], d["t_off"], color="0.85", label="θ_MLR = 5")
-            ax.set_title(f"freezing of gait on {doc['gait']}" + (" (fell)" if d["fell"] else ""))
         else:
             ax.axvline(d["t_release"], color="0.5", ls="--", label="CPG release")
-            ax.set_title(f"gait initiation on {doc['gait']}" + (" (fell)" if d["fell"] else ""))
+        ax.set_title(experiment_title(name, d, doc["gait"]))
         ax.axhline(0.8, color="C3", lw=0.8, ls=":", label="0.8 m/s")
         ax.set_xlabel("time [s]")
         ax.set_ylabel("speed [m/s]")

@@ -33,9 +33,29 @@ from typing import Any
 
 from mjxgait.core.errors import ConfigError, ConfigWarning  # noqa: F401  (re-exported)
 from mjxgait.core.resources import sweeps_dir
-from mjxgait.spinal.registry import ARCH_NAMES
 
 SWEEPS_DIR = sweeps_dir()       # the package's copy in a wheel, else the repository's sweeps/
+
+
+def _arch_names() -> tuple[str, ...]:
+    """The keys of :data:`mjxgait.spinal.registry.REGISTRY`, read from that file's source
+    (``ast``), so that validating a config imports neither jax nor mujoco (the CLIs check
+    their input before those imports; a test keeps this equal to the imported registry).
+    Falls back to importing the registry if the source cannot be read."""
+    import ast
+    src = Path(__file__).resolve().parents[1] / "spinal" / "registry.py"
+    try:
+        for node in ast.parse(src.read_text()).body:
+            if (isinstance(node, ast.AnnAssign) and getattr(node.target, "id", None) == "REGISTRY"
+                    and isinstance(node.value, ast.Dict)):
+                return tuple(k.value for k in node.value.keys)
+    except (OSError, SyntaxError, AttributeError):
+        pass
+    from mjxgait.spinal.registry import ARCH_NAMES
+    return ARCH_NAMES
+
+
+ARCH_NAMES: tuple[str, ...] = _arch_names()
 
 
 # The embedded default: a small sweep that finishes in minutes on a 2-core CPU.
@@ -62,6 +82,9 @@ DEFAULTS: dict[str, Any] = {
         "push_duration_s": 0.2,     # each push lasts this long [s]
         "push_start_s": 3.0,        # the first push (backward) [s]
         "push_interval_s": 2.0,     # then every interval, alternating forward / backward [s]
+        "push_offset": [],          # [x, z] point of the push in the pelvis frame [m]; [] = the pelvis COM
+        "init_state": "",           # named start state over init_pose: sweeps/init_states/<name>.json or a path; "" = none
+        "scone_measure": "",        # "gait10" | "gait05": report SCONE's objective (min_velocity 1.0 | 0.5 m/s)
     },
     "muscle": {
         "model": "rigid",           # "rigid" (MuJoCo muscles) | "compliant" (elastic tendon, mjxgait.body.muscle)
@@ -142,6 +165,7 @@ CHOICES = {
     "optimizer.init": ("defaults", "shipped"),
     "objective.robust_reduce": ("min", "mean"),
     "sim.init_pose": ("stand", "walk"),
+    "sim.scone_measure": ("", "gait10", "gait05"),    # mjxgait.analysis.scone_measure
     "muscle.model": ("rigid", "compliant"),
 }
 POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "sim.unroll", "objective.robust_starts",
@@ -236,14 +260,25 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return key.split("."), val
 
 
+def config_names() -> list[str]:
+    """The config names in ``sweeps/`` (file stems), sorted."""
+    return sorted(p.stem for p in SWEEPS_DIR.glob("*.toml"))
+
+
 def resolve_config_path(name_or_path: str | Path) -> Path:
-    """A path, or a config name in ``sweeps/`` (``muscle8_walk`` -> sweeps/muscle8_walk.toml)."""
+    """A path, or a config name in ``sweeps/`` (``muscle8_walk`` -> sweeps/muscle8_walk.toml).
+    Not found: a :class:`ConfigError` naming the nearest config names."""
     p = Path(name_or_path)
     cands = [p, SWEEPS_DIR / p, SWEEPS_DIR / f"{p}.toml"]
     for c in cands:
         if c.is_file():
             return c
-    raise ConfigError(f"config not found: {name_or_path} (looked in {', '.join(map(str, cands))})")
+    names = config_names()
+    stem = p.name[:-5] if p.name.endswith(".toml") else p.name
+    close = difflib.get_close_matches(stem, names, n=3, cutoff=0.5)
+    hint = f"did you mean {', '.join(close)}? " if close else ""
+    raise ConfigError(f"config not found: {name_or_path} (not a file, nor a name in {SWEEPS_DIR}); "
+                      f"{hint}--list shows all {len(names)} configs")
 
 
 def _read_chain(path: str | Path, seen: tuple[Path, ...] = (), base: str | None = None
@@ -425,6 +460,9 @@ class SimSection(_Section):
     push_duration_s: float
     push_start_s: float
     push_interval_s: float
+    push_offset: tuple[float, ...]
+    init_state: str
+    scone_measure: str
 
 
 @dataclasses.dataclass(frozen=True)

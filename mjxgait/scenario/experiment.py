@@ -185,6 +185,24 @@ def reduce_starts(fits, terms, how: str = "min"):
     return fit, out
 
 
+def init_state_path(name: str) -> Path:
+    """``sim.init_state``: a JSON path as given, else ``sweeps/init_states/<name>.json``."""
+    for c in (Path(name), SWEEPS_DIR / "init_states" / name, SWEEPS_DIR / "init_states" / f"{name}.json"):
+        if c.is_file():
+            return c
+    raise ConfigError(f"sim.init_state: {name!r} is neither a file nor a name in {SWEEPS_DIR / 'init_states'}")
+
+
+def load_init_state(name: str) -> "sim.InitState | None":
+    """The :class:`~mjxgait.body.sim.InitState` of ``sim.init_state`` ("" = None)."""
+    if not name:
+        return None
+    try:
+        return sim.InitState.load(init_state_path(name))
+    except (ValueError, OSError) as e:
+        raise ConfigError(f"sim.init_state: {e}") from None
+
+
 def build_experiment(cfg: Config) -> Experiment:
     """Resolve every part of a validated config (see :mod:`mjxgait.scenario.config`)."""
     s, h = cfg.sim, cfg.harness
@@ -204,12 +222,16 @@ def build_experiment(cfg: Config) -> Experiment:
                                     window_s=tuple(float(x) for x in h.window_s))
     except (TypeError, ValueError) as e:
         raise ConfigError(f"harness: {e}") from None
+    if len(s.push_offset) not in (0, 2):
+        raise ConfigError(f"sim.push_offset must be [] or [x, z] [m], got {list(s.push_offset)!r}")
+    push = ((s.push_force, s.push_duration_s, s.push_start_s, s.push_interval_s)
+            + tuple(float(x) for x in s.push_offset)) if s.push_force > 0 else ()
     sim_cfg = sim.SimConfig(duration_s=cfg.duration_s, control_dt=s.control_dt,
                             record_dt=s.record_dt, fall_height=s.fall_height,
                             max_trunk_lean=s.max_trunk_lean, init_speed=s.init_speed,
                             harness=harness, unroll=s.unroll, init_pose=s.init_pose,
-                            push=(s.push_force, s.push_duration_s, s.push_start_s, s.push_interval_s)
-                            if s.push_force > 0 else ())
+                            push=push, init_state=load_init_state(s.init_state),
+                            record_body=bool(s.scone_measure))
     try:
         sim_cfg.counts(gm.timestep)
     except ValueError as e:

@@ -16,7 +16,7 @@ from typing import Any, Callable
 
 from mjxgait.core.controller import Controller
 from mjxgait.core.errors import ConfigError
-from mjxgait.spinal import hybrid, network, openloop, reflex, reflex_gait
+from mjxgait.spinal import hybrid, network, openloop, reflex, reflex_gait, scone_gait
 
 
 @dataclass(frozen=True)
@@ -65,6 +65,7 @@ REGISTRY: dict[str, Architecture] = {
     "reflex": Architecture(reflex.from_config, "§5.5 reflex balance controller alone (standing)"),
     "reflex_gait": Architecture(reflex_gait.from_config, "reflex walking: Geyer & Herr 2010 or Song & Geyer 2015"),
     "muscle8_reflex": Architecture(hybrid.from_config, "muscle8 network + reflex_gait, u = max(u_CPG, sens_sens u_reflex)"),
+    "scone_gait": Architecture(scone_gait.from_config, "SCONE GaitStateController, 5 gait states, Muscle/Dof reflexes (f0914m.GH2010v7)"),
 }
 
 ARCH_NAMES: tuple[str, ...] = tuple(REGISTRY)

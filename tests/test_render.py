@@ -1,0 +1,75 @@
+"""The video encoder: exactly the config's frame rate, real-time length, no fork of the
+threaded JAX process (no ``os.fork() was called`` warning), no partial file on failure."""
+import subprocess
+import warnings
+
+import numpy as np
+import pytest
+
+from mjxgait.output import render
+
+
+def _probe(path) -> str:
+    import imageio_ffmpeg
+    r = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)],
+                       capture_output=True, text=True)
+    return r.stderr
+
+
+def test_frame_indices_play_in_real_time_at_the_given_rate():
+    idx = render.frame_indices(2000, 0.01, 30)                 # 20 s at 100 Hz
+    assert len(idx) == 600 and idx[0] == 0 and idx[-1] <= 1999  # 600 frames / 30 fps = 20 s
+    np.testing.assert_array_equal(idx[:4], [0, 3, 7, 10])      # nearest sample to k / 30 s
+    assert np.all(np.diff(idx) > 0)
+    idx = render.frame_indices(10, 0.01, 240)                  # faster than the recording
+    assert len(idx) == 24 and idx[-1] == 9 and np.all(np.diff(idx) >= 0)
+    assert len(render.frame_indices(1, 0.01, 30)) == 1
+
+
+def _fork_warnings(record):
+    return [w for w in record if "fork" in str(w.message)]
+
+
+def test_encoder_writes_the_rate_and_never_forks_the_jax_process(tmp_path):
+    import jax
+    jax.devices()                                   # JAX's at-fork warning hook is installed now
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        # the detector works: a Popen with a Python preexec_fn runs the fork hooks
+        subprocess.run(["true"], preexec_fn=lambda: None)
+    assert _fork_warnings(seen), "JAX's fork warning hook is not active: the test cannot see a fork"
+
+    frames = np.zeros((45, 64, 96, 3), np.uint8)
+    frames[:, :, :, 0] = np.arange(45, dtype=np.uint8)[:, None, None] * 5
+    path = tmp_path / "v.mp4"
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        with render.Mp4Writer(path, 96, 64, 30) as w:
+            for f in frames:
+                w.write(f)
+    assert not _fork_warnings(seen), [str(w.message) for w in seen]
+    info = _probe(path)
+    assert " 30 fps" in info and "96x64" in info and "Duration: 00:00:01.50" in info, info
+
+
+def test_failed_encode_leaves_no_file(tmp_path):
+    path = tmp_path / "v.mp4"
+    with pytest.raises(ValueError, match="frame shape"):
+        with render.Mp4Writer(path, 32, 32, 30) as w:
+            w.write(np.zeros((32, 32, 3), np.uint8))
+            w.write(np.zeros((16, 32, 3), np.uint8))          # wrong size
+    assert not path.exists()
+    with pytest.raises(ValueError, match="even"):
+        render.Mp4Writer(path, 31, 32, 30)
+
+
+def test_video_needs_only_imageio_ffmpeg(tmp_path):
+    """The encoder uses the ffmpeg binary of imageio-ffmpeg; imageio itself is no dependency."""
+    import sys
+    code = ("import sys; sys.modules['imageio'] = None\n"          # any import of imageio fails
+            "import numpy as np\n"
+            "from mjxgait.output.render import Mp4Writer\n"
+            f"with Mp4Writer({str(tmp_path / 'v.mp4')!r}, 32, 32, 30) as w:\n"
+            "    [w.write(np.zeros((32, 32, 3), np.uint8)) for _ in range(3)]\n")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+    assert (tmp_path / "v.mp4").stat().st_size > 0
