@@ -146,19 +146,10 @@ def run_millard(muscle: str, t, lmt, act) -> dict:
     """OpenSim 4.6's Millard2012EquilibriumMuscle with the file's properties (curves, fibre
     damping 0.1, elastic tendon), activation = the prescribed excitation, on a prescribed
     slider MTU length (the machinery of mjxgait.benchmarks.opensim_muscle)."""
-    from mjxgait.benchmarks.opensim_muscle import _linear
+    from mjxgait.benchmarks.opensim_muscle import _linear, slider_rig
     osim, src, _ = opensim_model()
     f = osim.Millard2012EquilibriumMuscle.safeDownCast(src.getMuscles().get(muscle))
-    m = osim.Model()
-    m.setGravity(osim.Vec3(0))
-    body = osim.Body("slider", 1.0, osim.Vec3(0), osim.Inertia(1e-3))
-    m.addBody(body)
-    joint = osim.SliderJoint("slide", m.getGround(), body)
-    m.addJoint(joint)
-    coord = joint.updCoordinate()
-    coord.setName("x")
-    coord.setRangeMin(0.0)
-    coord.setRangeMax(3.0)
+    m, body, coord = slider_rig(osim)
     mus = osim.Millard2012EquilibriumMuscle("mus", f.get_max_isometric_force(), f.get_optimal_fiber_length(),
                                             f.get_tendon_slack_length(), f.get_pennation_angle_at_optimal())
     mus.set_max_contraction_velocity(f.get_max_contraction_velocity())

@@ -113,9 +113,9 @@ def run_ours(p: msl.MuscleParams, case: Case) -> dict:
     return {"force": np.asarray(f, float), "fiber_length": np.asarray(l, float), "metabolic": np.asarray(e, float)}
 
 
-def run_opensim(p: msl.MuscleParams, case: Case) -> dict:
-    """OpenSim 4.6 on ``case`` at the same sample times (see the module text)."""
-    import opensim as osim
+def slider_rig(osim):
+    """A gravity-free OpenSim model with one 1-kg body on a slider ``x`` in [0, 3] m: the rig
+    on which a muscle's MTU length is prescribed. Returns (model, body, coordinate)."""
     m = osim.Model()
     m.setGravity(osim.Vec3(0))
     body = osim.Body("slider", 1.0, osim.Vec3(0), osim.Inertia(1e-3))
@@ -126,6 +126,13 @@ def run_opensim(p: msl.MuscleParams, case: Case) -> dict:
     coord.setName("x")
     coord.setRangeMin(0.0)
     coord.setRangeMax(3.0)
+    return m, body, coord
+
+
+def run_opensim(p: msl.MuscleParams, case: Case) -> dict:
+    """OpenSim 4.6 on ``case`` at the same sample times (see the module text)."""
+    import opensim as osim
+    m, body, coord = slider_rig(osim)
     mus = osim.DeGrooteFregly2016Muscle()
     mus.setName("mus")
     mus.set_max_isometric_force(float(p.fmax[0]))
