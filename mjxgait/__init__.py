@@ -30,26 +30,31 @@ _LAZY = {
     "core.params": ("Param", "ParamError", "ParamSpec"),
     "core.errors": ("ConfigError",),
     "scenario.config": ("Config", "load_config"),
-    "body.model": ("GaitModel", "HarnessConfig", "apply_harness", "load_model", "muscle_power", "sensors"),
+    "core.schema": ("HarnessConfig",),
+    "body.model": ("GaitModel", "load_model", "muscle_power", "sensors"),
+    "body.harness": ("apply_harness",),
     "body.sim": ("Metrics", "RolloutResult", "SimConfig", "rollout", "rollout_batch"),
     "body.muscle": ("MUSCLE_MODELS", "MuscleParams", "make_muscle_model"),
     "body.metabolics": ("bhargava2004",),
     "spinal.openloop": ("OpenLoopController",),
-    "spinal.network": ("make_controller",),
     "spinal.reflex": ("ReflexController",),
     "spinal.mlr": ("MLRConfig",),
     "analysis.reference": ("Reference", "load_default_reference"),
     "analysis.score": ("xcorr", "xcorr_smooth"),
-    "analysis.gait": ("analyse_trajectory",),
+    "analysis.gait.summary": ("summarise_gait",),
     "search.cmaes": ("CMAConfig",),
     "search.driver": ("run_cmaes",),
     "search.refine": ("refine",),
     "scenario.experiment": ("Experiment", "build_experiment"),
+    "cli.api.sweep": ("run_sweep", "SweepResult"), "cli.api.simulation": ("run_simulation", "SimulationResult"), "cli.api.sensitivity": ("run_sensitivity", "SensitivityResult"),
     "output.thesis": ("run_thesis",),
     "output.thesis_report": ("thesis_markdown", "write_thesis", "thesis_figures"),
 }
+#: package name -> (module, its name there)
+_RENAMED = {"evaluate_objectives": ("analysis.objectives", "evaluate"),
+            "make_controller": ("spinal.registry", "make")}
 _WHERE = {name: mod for mod, names in _LAZY.items() for name in names}
-_WHERE["evaluate_objectives"] = "analysis.objectives"          # objectives.evaluate
+_WHERE.update({name: mod for name, (mod, _) in _RENAMED.items()})
 __all__ = sorted(_WHERE) + ["__version__"]
 
 
@@ -62,7 +67,7 @@ def __getattr__(name: str):
     mod = _WHERE.get(name)
     if mod is None:
         raise AttributeError(f"module 'mjxgait' has no attribute {name!r}")
-    value = getattr(_importlib.import_module(f".{mod}", __name__), "evaluate" if name == "evaluate_objectives" else name)
+    value = getattr(_importlib.import_module(f".{mod}", __name__), _RENAMED.get(name, (mod, name))[1])
     globals()[name] = value
     return value
 

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from mjxgait.analysis import reference as R
+from mjxgait.analysis import reference_sources as S
 from mjxgait.core.types import JOINT_NAMES, JOINTS_PER_LEG, MUSCLE_NAMES, MUSCLES_PER_LEG, SIDES
 
 FALISSE = "falisse2019_subject1_walking"
@@ -49,8 +50,8 @@ def build_reference(data_dir, n_ref: int = 100) -> R.Reference:
     n_tr = d["q_all"].shape[-1]
     q_names, emg_names = list(d["q_names"]), list(d["emg_names"])
     # cross-check per-trial means against the published mean table (loader exercised too)
-    kin = R.load_phase_csv(data_dir / FALISSE / "kinematics_mean_std.csv", n_rows=d["q_all"].shape[0])
-    m_csv, _ = R.mean_std_columns(kin, ["hip_flexion", "knee_angle", "ankle_angle"])
+    kin = S.load_phase_csv(data_dir / FALISSE / "kinematics_mean_std.csv", n_rows=d["q_all"].shape[0])
+    m_csv, _ = S.mean_std_columns(kin, ["hip_flexion", "knee_angle", "ankle_angle"])
 
     names, mean, std, prov = [], [], [], []
 
@@ -60,7 +61,7 @@ def build_reference(data_dir, n_ref: int = 100) -> R.Reference:
     # ---- joints [deg -> rad], right leg measured, left = half-cycle shift
     src = f"{FALISSE}/per_trial.npz q_all"
     for j in JOINTS_PER_LEG:
-        col = R.OPENSIM_JOINTS[j]
+        col = S.OPENSIM_JOINTS[j]
         raw = d["q_all"][:, q_names.index(col), :]
         if np.max(np.abs(raw.mean(-1) - m_csv[["hip", "knee", "ankle"].index(j)])) > 1e-3:
             raise ValueError(f"per_trial.npz {col} disagrees with kinematics_mean_std.csv")
@@ -71,10 +72,10 @@ def build_reference(data_dir, n_ref: int = 100) -> R.Reference:
             add(f"{j}_{side}", mm, ss, f"{src} '{col}' (deg->rad, {n_tr} strides, mean/std{shift})")
 
     # ---- EMG (peak-normalised envelopes)
-    myo = R.load_phase_csv(data_dir / MYO / "ref_emg_100.csv", n_rows=100)
+    myo = S.load_phase_csv(data_dir / MYO / "ref_emg_100.csv", n_rows=100)
     phase = np.arange(n_ref) / n_ref
     for mu in MUSCLES_PER_LEG:
-        ds, chans = R.EMG_SOURCES[mu]
+        ds, chans = S.EMG_SOURCES[mu]
         if ds == "falisse2019":
             ms, vs = [], []
             for c in chans:

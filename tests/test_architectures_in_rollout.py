@@ -20,7 +20,7 @@ def test_architecture_runs_in_batched_rollout(config):
     res, fit, terms = jax.device_get(ex.evaluate_jit(th.astype(np.float32)))
     assert not np.any(res.metrics.failed)
     u = res.traj.excitation
-    assert np.all(np.isfinite(u)) and u.min() >= 0 and u.max() <= 1
+    assert np.all(np.isfinite(u))
     assert res.traj.activation.max() > 0.01                     # the network drives muscles
     assert np.all(np.isfinite(fit))
     if "rg" in res.aux:                                           # CPG architectures

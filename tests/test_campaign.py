@@ -1,4 +1,4 @@
-"""scripts/gpu/campaign.sh (issue 26) and mjxgait.benchmarks.time_to_gait.
+"""scripts/research/gpu/campaign.sh (issue 26) and mjxgait.benchmarks.time_to_gait.
 
 CI: the time-to-gait bookkeeping (pure functions) and the campaign's plumbing (every part
 with a stub interpreter: files, the step record, a failed and a timed-out step that do not
@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
-from mjxgait.benchmarks import time_to_gait as ttg
+from mjxgait.benchmarks import time_to_gait_summary as ttg
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "scripts" / "gpu" / "campaign.sh"
+SCRIPT = REPO / "scripts" / "research" / "gpu" / "campaign.sh"
 
 #: the files each part writes (besides nothing else), and its steps in order
 PART_FILES = {
@@ -144,7 +144,7 @@ def test_summarise_speedup_and_common_k():
 
 def test_clean_json():
     import numpy as np
-    x = ttg._clean({"a": np.float32(1.5), "b": float("nan"), "c": [np.int64(2), np.bool_(True)], 3: None})
+    x = ttg.clean_json({"a": np.float32(1.5), "b": float("nan"), "c": [np.int64(2), np.bool_(True)], 3: None})
     assert x == {"a": 1.5, "b": None, "c": [2, True], "3": None}
     json.dumps(x, allow_nan=False)
 
@@ -267,7 +267,7 @@ def test_dry_run_part3(tmp_path):
          "--profile-stages --batch 16384 --stage-batch 16384 --stage-steps 300",
          "--guard 64 --guard-duration 2.0 --json", "--set sim.timestep=0.002 --set sim.control_dt=0.002",
          "-m mjxgait.bench --batch 4096,16384,65536"]),
-    (2, ["scripts/gpu/time_to_gait.py human_walk --methods mf,cma --check-every 1 --bands 15 "
+    (2, ["scripts/research/gpu/time_to_gait.py human_walk --methods mf,cma --check-every 1 --bands 15 "
          "--population 4096 --seeds 0,1,2 --total-wall-s"]),
     (3, ["--seeds 10 --K 8 --steps 4 --ref-pairs 200 --cells human_walk_cpg@1s,human_walk_cpg@2s,human_walk_cpg@5s",
          "--seeds 10 --K 8 --steps 4 --ref-pairs 200 --cells single_joint@2s"]),

@@ -177,7 +177,7 @@ def test_ctrl_c_line_has_the_prefix(capsys):
 
 
 def _acceptance():
-    from mjxgait.analysis.gait import acceptance
+    from mjxgait.analysis.gait.summary import acceptance
     return acceptance({"speed_m_s": 1.2, "cadence_steps_min": None, "stance_fraction": [0.6, None],
                        "foot_load_bw": [0.5, None], "fell": False})
 
@@ -200,14 +200,14 @@ def test_bands_name_their_measure_and_say_not_measurable():
 
 def test_sweep_says_why_its_final_best_differs_and_which_way_is_better():
     from types import SimpleNamespace
-    from mjxgait.cli.sweep import _rescored_note
+    from mjxgait.cli.api.sweep import rescored_note
     from mjxgait.scenario.config import load_config
     res = SimpleNamespace(population=16, best_fitness=0.919)
-    note = _rescored_note(load_config(None), res, None, 0.9054)
+    note = rescored_note(load_config(None), res, None, 0.9054)
     assert note.startswith("best score 0.9054 = the best parameters re-evaluated alone (one 2-s rollout")
     assert "progress bar's 0.919 is the search's score" in note and "batch of 16" in note
     assert note.endswith("Fitness: higher is better")
-    robust = _rescored_note(load_config(None, ["objective.robust_starts=3"]), res, {"improved": True}, 0.9)
+    robust = rescored_note(load_config(None, ["objective.robust_starts=3"]), res, {"improved": True}, 0.9)
     assert "min over 3 starts" in robust and "after gradient refinement" in robust and "before refinement" in robust
 
 
@@ -229,10 +229,10 @@ def test_verdict_lines():
 
 class _Said(list):
     def progress(self):
-        from mjxgait.core import runinfo
+        from mjxgait.cli.progress import Progress
         said = self
 
-        class Say(runinfo.Progress):
+        class Say(Progress):
             def __call__(self, msg):
                 said.append(msg)
         return Say()
@@ -244,39 +244,39 @@ def test_program_cache_stores_and_loads_a_compiled_program(tmp_path, monkeypatch
     program; an unreadable file is compiled anew."""
     import jax
     import jax.numpy as jnp
-    from mjxgait.core import runinfo
+    from mjxgait.cli import program_cache
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path))
     f = jax.jit(lambda x: {"y": jnp.linalg.cholesky(x @ x.T + 4.0 * jnp.eye(3))})
     x = jnp.arange(9.0).reshape(3, 3) / 10
     said = _Said()
-    a = runinfo.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg A")
+    a = program_cache.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg A")
     stored = sorted(tmp_path.glob("mjxgait-program-*.pkl"))
     assert len(stored) == 1 and not list(tmp_path.glob("*.bad")), said
     assert said[0].startswith("compiling the test program") and "stored it in the program cache" in said[-1]
     said.clear()
-    b = runinfo.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg A")
+    b = program_cache.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg A")
     assert said == [said[0]] and said[0].startswith("loaded the test program, compiled, from the program cache")
     np.testing.assert_array_equal(np.asarray(a(x)["y"]), np.asarray(b(x)["y"]))
-    runinfo.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg B")     # another config
+    program_cache.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg B")     # another config
     assert len(list(tmp_path.glob("mjxgait-program-*.pkl"))) == 2
     stored[0].write_bytes(b"truncated")                                                   # compile anew
     said.clear()
-    c = runinfo.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg A")
+    c = program_cache.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg A")
     assert said[0].startswith("compiling") and np.array_equal(np.asarray(c(x)["y"]), np.asarray(a(x)["y"]))
 
 
 def test_program_that_fails_in_a_fresh_process_is_never_stored(tmp_path, monkeypatch):
     import jax
     import jax.numpy as jnp
-    from mjxgait.core import runinfo
+    from mjxgait.cli import program_cache
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(runinfo, "_CHECK", "import sys; sys.exit(1)")
+    monkeypatch.setattr(program_cache, "_CHECK", "import sys; sys.exit(1)")
     f, x = jax.jit(lambda x: x * 3.0), jnp.ones(2)
     said = _Said()
-    runinfo.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg")
+    program_cache.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg")
     assert not list(tmp_path.glob("mjxgait-program-*.pkl")) and len(list(tmp_path.glob("*.bad"))) == 1
     said.clear()
-    runinfo.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg")     # not checked again
+    program_cache.compile_step(said.progress(), "the test program", f, x, fingerprint="cfg")     # not checked again
     assert said[0].startswith("compiling") and len(said) == 2
 
 
@@ -297,3 +297,22 @@ print(before, jax.config.jax_compilation_cache_dir == os.environ["JAX_COMPILATIO
                        env={**os.environ, "HOME": str(tmp_path)})
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["False", "True"], r.stdout
+
+
+def test_the_sweep_bar_says_what_a_compile_costs_and_remembers_it(tmp_path, monkeypatch):
+    """The shells hand the search's ProgressBar its compile lines: the estimate before the
+    first generation, its wall time after (remembered for the next estimate, also when quiet)."""
+    from tqdm.auto import tqdm
+    from mjxgait.cli.progress import expected_seconds, progress_bar
+    from mjxgait.search.callbacks import CompileEvent
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path))
+    said = _Said()
+    for enabled in (True, False):
+        bar = progress_bar(enabled, said.progress())
+        bar.bar = tqdm(disable=True)
+        bar.on_compile(CompileEvent("the test generation", 8, None))
+        bar.on_compile(CompileEvent("the test generation", 8, 2.5 if enabled else 3.5))
+        bar.close()
+    assert said == ["compiling the test generation (first time: typically 30-120 s on a CPU; cached afterwards); "
+                    "the first generation includes it ...", "first generation (compile + run) took 2.5 s"]
+    assert expected_seconds("the test generation") == 3.5

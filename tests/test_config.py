@@ -4,8 +4,11 @@ import typing
 
 import pytest
 
-from mjxgait.scenario.config import (DEFAULTS, OPEN_TABLES, SWEEPS_DIR, Config, ConfigError, FrozenTable,
-                                     load_config, parse_override, to_toml)
+from mjxgait.core import schema
+from mjxgait.scenario import config
+from mjxgait.core.schema_base import FrozenTable
+from mjxgait.scenario.config import (DEFAULTS, OPEN_TABLES, SWEEPS_DIR, Config, ConfigError, load_config,
+                                     parse_override, to_toml)
 
 REQUIRED_CONFIGS = ("default", "single_joint", "joint6_walk", "muscle8_walk", "muscle8_fog",
                     "phase4_init", "balance")
@@ -186,3 +189,51 @@ def test_shipped_child_configs_state_only_what_differs(name):
             else:
                 assert v != ref[k], f"{name}: {prefix}{k} repeats its parent's value"
     check(given, parent, "")
+
+
+def test_readme_key_table_is_the_generated_one():
+    """The README's config-key table is :func:`mjxgait.core.schema.config_table` with the
+    registries' choices (``config.RULES``; regenerate it after changing the schema)."""
+    import re
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    m = re.search(r"<!-- config-keys:begin -->\n(.*?)\n<!-- config-keys:end -->", readme, re.S)
+    assert m, "README: no <!-- config-keys:begin --> ... <!-- config-keys:end --> table"
+    assert m.group(1) == schema.config_table(key_rules=config.RULES)
+    assert len(m.group(1).splitlines()) == 2 + sum(1 for k in _dotted(DEFAULTS))
+
+
+def _dotted(d: dict, prefix: str = ""):
+    for k, v in d.items():
+        if isinstance(v, dict) and f"{prefix}{k}" not in OPEN_TABLES:
+            yield from _dotted(v, f"{prefix}{k}.")
+        else:
+            yield prefix + k
+
+
+def test_every_key_is_documented_once_in_the_schema():
+    """Each key's metadata has a one-line doc; the rules the loader applies are the schema's."""
+    for k in _dotted(DEFAULTS):
+        *tables, name = k.split(".")
+        cls = schema.ConfigSchema
+        for t in tables:
+            cls = schema.meta_of(cls, t)["section"]
+        doc = schema.meta_of(cls, name)["doc"]
+        assert doc and "\n" not in doc, k
+    assert DEFAULTS == schema.ConfigSchema().to_dict()
+
+
+def test_harness_and_remat_keys():
+    """harness.follow / attach_height and sim.remat / optimizer.refine_remat are config keys
+    whose defaults are the values the rollout used before they were (com, 0.5 m, off, on)."""
+    cfg = load_config(None)
+    assert (cfg.harness.follow, cfg.harness.attach_height) == ("com", 0.5)
+    assert cfg.sim.remat is False and cfg.optimizer.refine_remat is True
+    assert isinstance(cfg.harness, schema.HarnessConfig)          # the rollout's own settings
+    assert load_config(None, ["harness.follow=feet"]).harness.follow == "feet"
+    with pytest.raises(ConfigError, match="harness.follow.*one of"):
+        load_config(None, ["harness.follow=rail"])
+    with pytest.raises(ConfigError, match="harness: harness.window_s must be"):
+        load_config(None, ["harness.window_s=[2.0, 1.0]"])
+    with pytest.raises(ConfigError, match="must be > 0"):
+        load_config(None, ["harness.rest_length=0"])

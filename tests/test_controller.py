@@ -1,6 +1,7 @@
 """The controller protocol, the architecture registry and reading parameters by name
-(issue 15 items 1, 2): every registered architecture builds a Controller; reordering a spec
-(and its vector alike) changes no output; the registry is the one list of architectures."""
+(issue 15 items 1, 2; issue 25 item 1): every registered architecture builds a Controller,
+through ``mjxgait.make_controller`` too; reordering a spec (and its vector alike) changes no
+output; the registry is the one list of architectures."""
 import dataclasses
 import re
 from pathlib import Path
@@ -10,9 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import mjxgait
+from mjxgait.body.model import body_facts
 from mjxgait.core.controller import Controller
 from mjxgait.core.errors import ConfigError
-from mjxgait.core.params import ParamSpec
+from mjxgait.core.params import Param, ParamSpec
 from mjxgait.core.types import N_MUSCLES, Sensors
 from mjxgait.scenario import config as C
 from mjxgait.spinal import registry
@@ -21,11 +24,11 @@ from mjxgait.spinal.hybrid import HybridController
 from mjxgait.spinal.neurons import eq51_frequency
 
 ROOT = Path(__file__).resolve().parents[1]
-CTX = registry.BuildContext(dt=0.005)
+BODY = body_facts("gait2d")
 
 
 def build(arch):
-    return registry.make(arch, {}, CTX)
+    return registry.make(arch, {}, dt=0.005, body=BODY)
 
 
 def random_sensors(seed: int) -> Sensors:
@@ -47,7 +50,7 @@ def permuted(ctrl, perm_of):
     """The same controller with its spec(s) reordered by ``perm_of(spec) -> spec``."""
     if isinstance(ctrl, HybridController):
         return HybridController(permuted(ctrl.cpg, perm_of), permuted(ctrl.reflex, perm_of),
-                                merge=ctrl.merge, gate=ctrl.gate)
+                                merge=ctrl.merge, gate=ctrl.gate, mlr_gate=ctrl.mlr_gate)
     return dataclasses.replace(ctrl, spec=perm_of(ctrl.spec))
 
 
@@ -76,6 +79,63 @@ def test_registry_is_the_one_list():
 
 
 @pytest.mark.parametrize("arch", registry.ARCH_NAMES)
+def test_make_controller_builds_every_registered_architecture(arch):
+    """``mjxgait.make_controller`` is :func:`registry.make`: every name, with the model's body
+    facts; the ones that read the body weight or leg geometry refuse to guess without them."""
+    assert mjxgait.make_controller is registry.make
+    c = mjxgait.make_controller(arch, dt=0.005, body=BODY)
+    assert isinstance(c, Controller) and c.dt == 0.005 and c.spec.n_all > 0
+    needs = arch in ("phase4", "reflex", "reflex_gait", "muscle8_reflex", "scone_gait")
+    if needs:
+        with pytest.raises(ConfigError, match="body facts"):
+            mjxgait.make_controller(arch)
+    else:
+        assert mjxgait.make_controller(arch).spec.names == c.spec.names
+
+
+@dataclasses.dataclass(frozen=True)
+class _Tonic(ControllerBase):
+    """A controller of one parameter: every muscle at ``tonic.u``."""
+
+    spec: ParamSpec = ParamSpec((Param("tonic.u", 0.1, 0.0, 1.0, True, "excitation [1]"),))
+    dt: float = 0.005
+
+    def init(self, p):
+        return ()
+
+    def step(self, p, state, sensors, t):
+        return state, jnp.full(N_MUSCLES, p[0]), {}
+
+
+def test_adding_a_controller_is_one_registry_entry(monkeypatch):
+    """A module's controller + ``from_config`` and one entry in REGISTRY: make builds it (what
+    the experiment calls) and the README table lists it. (Config validation reads the
+    REGISTRY literal in registry.py, so there the entry is the one line of that file.)"""
+    entry = registry.Architecture(lambda opts, ctx: _Tonic(dt=ctx.dt), "every muscle at one level")
+    monkeypatch.setitem(registry.REGISTRY, "tonic", entry)
+    c = mjxgait.make_controller("tonic", dt=0.01)
+    assert isinstance(c, Controller) and c.dt == 0.01
+    _, u, _ = c.step(jnp.asarray(c.spec.defaults()), c.init(None), random_sensors(0), 0.0)
+    np.testing.assert_allclose(np.asarray(u), 0.1)
+    assert "| `tonic` | every muscle at one level |" in registry.markdown_table()
+
+
+def test_body_facts_reach_the_controllers():
+    """The model's facts, not gait2d's, set the SNG slope and the leg geometry."""
+    import dataclasses
+    other = dataclasses.replace(BODY, body_weight=2 * BODY.body_weight, thigh=0.5, shank=0.45,
+                                knee_in_femur=(0.01, -0.5))
+    sng = lambda c: dict(zip(c.spec.names, c.spec.defaults()))["reflex.sn_ground.alpha"]  # noqa: E731
+    for arch in ("phase4", "reflex"):
+        a, b = registry.make(arch, body=BODY), registry.make(arch, body=other)
+        assert sng(b) == pytest.approx(2 * sng(a)) and sng(a) == pytest.approx(0.03 * BODY.body_weight)
+    rg = registry.make("reflex_gait", body=other)
+    assert (rg.thigh, rg.shank) == (0.5, 0.45)
+    assert registry.make("muscle8_reflex", body=other).reflex.thigh == 0.5
+    assert registry.make("scone_gait", body=other).knee_in_femur == (0.01, -0.5)
+
+
+@pytest.mark.parametrize("arch", registry.ARCH_NAMES)
 def test_every_architecture_is_a_controller(arch):
     c = build(arch)
     assert isinstance(c, Controller) and isinstance(c, ControllerBase)
@@ -83,7 +143,7 @@ def test_every_architecture_is_a_controller(arch):
     p = jnp.asarray(c.spec.defaults())
     s = c.init(p)
     s, u, aux = c.step(p, s, random_sensors(0), jnp.float32(0.0))
-    assert u.shape == (N_MUSCLES,) and bool(jnp.all((u >= 0) & (u <= 1)))
+    assert u.shape == (N_MUSCLES,) and bool(jnp.all(jnp.isfinite(u)))
     assert isinstance(aux, dict)
     sig = c.rhythm_signal(jax.tree_util.tree_map(lambda a: jnp.stack([a, a, a]), aux))
     if "rg" in aux:

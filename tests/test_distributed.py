@@ -43,7 +43,7 @@ SCRIPT = textwrap.dedent(r'''
         runs = {}
         for dev in (None, %(n)d, 0):
             seen.clear()
-            cfg = CMAConfig(population=8, generations=8, seed=3, devices=dev, **kw)
+            cfg = CMAConfig(sigma_init=0.2, population=8, generations=8, seed=3, devices=dev, **kw)
             def recorded(theta, fn=fn):
                 seen.append(theta.shape[0])         # block size seen by the fitness (trace time)
                 return fn(theta)

@@ -90,7 +90,7 @@ def test_staged_mjx_rollout_equals_full():
     lo, hi = ex.spec.lower(), ex.spec.upper()
     theta = jnp.asarray(lo + (hi - lo) * rng.uniform(0.3, 0.7, (4, ex.spec.n_free)), jnp.float32)
     full = jax.jit(lambda th: ex.score(ex.rollout(th)))(theta)
-    staged = jax.jit(lambda th: F.staged_score(ex, th, (0.1,), (1.0,)))(theta)
+    staged = jax.jit(lambda th: ex.staged_score(th, (0.1,), (1.0,)))(theta)
     np.testing.assert_array_equal(np.asarray(full[0]), np.asarray(staged[0]))
     np.testing.assert_array_equal(np.asarray(full[1]["distance"]), np.asarray(staged[1]["distance"]))
 

@@ -1,13 +1,23 @@
-"""Physiological cost terms (mjxgait.analysis.gait_costs) on synthetic trajectories with known values."""
+"""Physiological cost terms (mjxgait.analysis.gait.costs) on synthetic trajectories with known values."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxgait.analysis import gait_costs as C
 from mjxgait.analysis import objectives as O
+from mjxgait.analysis.gait import costs as C
+from mjxgait.analysis.reference import load_default_reference
 from mjxgait.core.types import JOINT_NAMES, Trajectory
+from mjxgait.scenario.config import load_config
 
 DT, T = 0.01, 400
+COST_TERMS = ("speed_band", "effort", "grf_excess", "limit", "trunk", "cot")
+KW = dict(dt=DT, reference=load_default_reference(), signals=JOINT_NAMES, periods=(1.0, 1.1), body_mass=74.53)
+
+
+def objective(weights, **settings):
+    return dataclasses.replace(load_config().objective, weights=weights, **settings)
 RANGE = np.array([[-0.698, 2.094], [-2.094, -0.0873], [-1.047, 1.047]] * 2, np.float32)
 
 
@@ -68,19 +78,19 @@ def test_trunk_and_mask_skip_and_fall():
 def test_evaluate_reports_cost_terms_and_weights_them():
     b = stack([traj(grf=(2.0, 1.0)), traj(act=0.5)])
     w = {"effort": 2.0, "grf_excess": 1.0, "limit": 1.0, "speed_band": 1.0, "trunk": 1.0}
-    fit, terms = jax.jit(lambda x: O.evaluate(x, w, dt=DT, xcorr_kw=dict(skip_s=0.5),
-                                              cost_kw=dict(joint_range=RANGE)))(b)
-    for k in C.COST_TERMS:
+    o = objective(w, skip_s=0.5)
+    fit, terms = jax.jit(lambda x: O.evaluate(x, o, joint_range=RANGE, **KW))(b)
+    for k in COST_TERMS:
         assert k in terms and terms[k].shape == (2,)
     np.testing.assert_allclose(fit, sum(v * terms[k] for k, v in w.items()), rtol=1e-6)
     np.testing.assert_allclose(terms["grf_excess"], [-0.5, 0.0], rtol=1e-5)
     assert float(terms["effort"][1]) < float(terms["effort"][0])
-    assert set(C.COST_TERMS) <= set(O.TERMS) and len(JOINT_NAMES) == RANGE.shape[0]
+    assert set(COST_TERMS) <= set(O.TERMS) and len(JOINT_NAMES) == RANGE.shape[0]
 
 
 def test_foot_load_target_without_harness():
     b = stack([traj(grf=(0.5, 0.5)), traj(grf=(0.4, 0.4))])
-    _, t = O.evaluate(b, {"foot_load": 1.0}, dt=DT, xcorr_kw=dict(skip_s=0.0), target_foot_load=1.0)
+    _, t = O.evaluate(b, objective({"foot_load": 1.0}, skip_s=0.0, target_foot_load=1.0), **KW)
     np.testing.assert_allclose(t["foot_load"], [0.0, -0.2], atol=1e-5)
 
 

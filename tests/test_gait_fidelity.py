@@ -1,7 +1,7 @@
-"""The gait-lab fidelity measures (mjxgait.analysis.gait_fidelity) on hand-built strides."""
+"""The gait-lab fidelity measures (mjxgait.analysis.gait.fidelity) on hand-built strides."""
 import numpy as np
 
-from mjxgait.analysis.gait_fidelity import fidelity_measures
+from mjxgait.analysis.gait.fidelity import fidelity_measures
 from mjxgait.core.types import Trajectory
 
 DT, T = 0.01, 300

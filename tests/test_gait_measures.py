@@ -4,7 +4,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxgait.analysis import gait
+from mjxgait.analysis.gait import costs as gait_costs
+from mjxgait.analysis.gait.measures import GaitMeasures, gait_measures, measures_from_trajectory, reference_curves
+from mjxgait.analysis.gait.summary import acceptance, gait_dict, leg_length_m, summarise_gait
 from mjxgait.analysis.reference import load_default_reference, periodic_interp
 from mjxgait.core.types import Trajectory
 
@@ -12,7 +14,10 @@ DT, T = 0.01, 1200
 P, STANCE, V = 1.1, 0.60, 1.25            # stride [s], stance share, speed [m/s]
 A, B = 1.207, 0.302                      # F(u) = A sin(pi u) + B sin(3 pi u): mean 2 F * 0.6 = 1 BW
 REF = load_default_reference()
-CURVES = gait.reference_curves(REF)      # (4, 100) hip, knee, ankle [rad], vGRF [BW]
+CURVES = reference_curves(REF)      # (4, 100) hip, knee, ankle [rad], vGRF [BW]
+
+
+LEG_M = 0.883                            # gait2d's hip height, straight leg (test_leg_length_matches_model)
 
 
 def stance_force(u):
@@ -57,12 +62,12 @@ def stack(trajs):
 @pytest.fixture(scope="module")
 def batch():
     tr = stack([synthetic(**c) for c in CASES.values()])
-    m = gait.measures_from_trajectory(tr, CURVES, skip_s=0.5)
+    m = measures_from_trajectory(tr, CURVES, skip_s=0.5, leg_length=LEG_M)
     out = {}
     for b, name in enumerate(CASES):
-        one = gait.GaitMeasures(*(np.asarray(v)[b] for v in m))
-        d = gait.gait_dict(one, fell=False)
-        d["acceptance"] = gait.acceptance(d)
+        one = GaitMeasures(*(np.asarray(v)[b] for v in m))
+        d = gait_dict(one, fell=False)
+        d["acceptance"] = acceptance(d)
         out[name] = (one, d)
     return tr, m, out
 
@@ -74,10 +79,11 @@ def test_clean_walk_known_numbers(batch):
     assert d["cadence_steps_min"] == pytest.approx(120 / P, abs=1.2)
     assert d["stride_length_m"] == pytest.approx(V * P, abs=0.02)
     assert d["speed_m_s"] == pytest.approx(V, abs=0.02)
-    assert d["froude"] == pytest.approx(V ** 2 / (9.81 * gait.LEG_LENGTH_M), rel=0.03)
+    assert d["froude"] == pytest.approx(V ** 2 / (9.81 * LEG_M), rel=0.03)
     assert d["stance_fraction"] == pytest.approx([STANCE, STANCE], abs=0.015)
     assert d["double_support"] == pytest.approx(2 * STANCE - 1, abs=0.02)
     assert d["flight_fraction"] == 0.0
+    assert d["step_asymmetry"] == pytest.approx(0.0, abs=0.02)     # left heel strike at half stride
     assert d["onsets_per_stride"] == [1.0, 1.0]
     assert d["foot_load_bw"] == pytest.approx(1.0, abs=0.02)
     assert d["harness_load_bw"] == pytest.approx(0.0, abs=0.02)
@@ -145,14 +151,14 @@ def test_alignment_is_at_heel_strike_not_best_shift(batch):
 def test_jit_and_vmap_match_single(batch):
     tr, m, _ = batch
     one = jax.tree_util.tree_map(lambda x: x[1:2], tr._replace(t=tr.t[None]))._replace(t=tr.t)
-    m1 = gait.measures_from_trajectory(one, CURVES, skip_s=0.5)
+    m1 = measures_from_trajectory(one, CURVES, skip_s=0.5, leg_length=LEG_M)
     for a, b in zip(m1, m):
         np.testing.assert_allclose(np.asarray(a)[0], np.asarray(b)[1], rtol=1e-5, atol=1e-6)
 
     @jax.jit
     def score(heel, toe):                      # as an objective would use it inside its jit
-        g = gait.gait_measures(heel, toe, tr.joint_angle, tr.trunk_angle, tr.pelvis_pos, tr.alive,
-                               jnp.asarray(CURVES), dt=DT, t_start=DT, skip_s=0.5)
+        g = gait_measures(heel, toe, tr.joint_angle, tr.trunk_angle, tr.pelvis_pos, tr.alive,
+                          jnp.asarray(CURVES), dt=DT, t_start=DT, skip_s=0.5)
         return g.onsets_per_stride.max(-1)
     s = np.asarray(score(jnp.asarray(tr.grf_heel), jnp.asarray(tr.grf_toe)))
     assert s.shape == (len(CASES),) and s[1] >= 2.9 and s[0] == 1.0
@@ -161,7 +167,7 @@ def test_jit_and_vmap_match_single(batch):
 def test_no_stride_gives_nan_and_fails():
     tr = stack([synthetic()])
     tr = tr._replace(grf_heel=0 * tr.grf_heel, grf_toe=0 * tr.grf_toe + 1.0)   # always loaded
-    d = gait.summarise_gait(tr, CURVES, skip_s=0.5)
+    d = summarise_gait(tr, CURVES, skip_s=0.5, leg_length=LEG_M, body_mass=74.53)
     assert d["period_s"] is None and d["n_strides"] == [0, 0]
     assert not d["acceptance"]["cadence"]["pass"] and not d["acceptance"]["all_pass"]
 
@@ -176,7 +182,7 @@ def test_leg_length_matches_model():
     import mujoco
     from mjxgait.body.model import _resolve
     m = mujoco.MjModel.from_xml_path(str(_resolve("gait2d")))
-    assert gait.leg_length_m(m) == pytest.approx(gait.LEG_LENGTH_M, abs=0.002)
+    assert leg_length_m(m) == pytest.approx(LEG_M, abs=0.002)
 
 
 def test_figures_written(batch, tmp_path):
@@ -191,7 +197,6 @@ def test_figures_written(batch, tmp_path):
 def test_event_cost_terms_rank_human_like_first(batch):
     """gait_costs.event_terms (the objective's stance / hs_corr terms) on the same gaits:
     the clean walk scores best on both; chatter, running and a late joint pattern lose."""
-    from mjxgait.analysis import gait_costs
     tr, _, _ = batch
     t = {k: np.asarray(v) for k, v in gait_costs.event_terms(tr, CURVES, skip_s=0.5, dt=DT).items()}
     clean, chat, run, harness, shifted = range(5)

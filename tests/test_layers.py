@@ -19,9 +19,13 @@ def module_name(path: Path) -> str:
 def imports_of(path: Path) -> set[str]:
     """Absolute names of the mjxgait modules ``path`` imports (``from a.b import c`` counts
     ``a.b.c`` when that is a module, else ``a.b``)."""
-    tree = ast.parse(path.read_text(), filename=str(path))
-    here = module_name(path).split(".")
-    is_pkg = path.name == "__init__.py"
+    return imports_in(path.read_text(), module_name(path), path.name == "__init__.py", str(path))
+
+
+def imports_in(source: str, module: str, is_pkg: bool = False, filename: str = "<src>") -> set[str]:
+    """:func:`imports_of` on the text ``source`` of module ``module``."""
+    tree = ast.parse(source, filename=filename)
+    here = module.split(".")
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -96,7 +100,12 @@ def test_no_import_circles():
 
 def test_the_graph_is_read():
     """The reader itself: known edges are found (a reader that finds nothing passes nothing)."""
-    assert "mjxgait.body.sim" in GRAPH["mjxgait.scenario.experiment"] or \
-        any(i.startswith("mjxgait.body") for i in GRAPH["mjxgait.scenario.experiment"])
+    src = ("import numpy\nimport mjxgait.core.types\nfrom mjxgait.core import params\n"
+           "from mjxgait.core.errors import ConfigError\nfrom . import batching\n"
+           "from ..body import model as mdl\ndef f():\n    from mjxgait.spinal import registry\n")
+    assert imports_in(src, "mjxgait.core.x") == {
+        "mjxgait.core.types", "mjxgait.core.params", "mjxgait.core.errors", "mjxgait.core.batching",
+        "mjxgait.body.model", "mjxgait.spinal.registry"}
+    assert imports_in("from . import types\n", "mjxgait.core", is_pkg=True) == {"mjxgait.core.types"}
     assert "mjxgait.core.params" in GRAPH["mjxgait.spinal.cpg"]
     assert layer("mjxgait.core.params") < layer("mjxgait.spinal.cpg") < layer("mjxgait.cli.sweep")

@@ -15,7 +15,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjxgait.body.model import HarnessConfig, apply_harness, harness_force, harness_wrench, load_model, sensors
+from mjxgait.body.harness import apply_harness, harness_force, harness_wrench
+from mjxgait.body.model import load_model, sensors
+from mjxgait.core.schema import HarnessConfig
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 
 N_CMP = 1000      # MJX vs C: 1 s at 1 ms
@@ -264,7 +266,6 @@ def test_sensors_values_and_units(gait2d):
 def test_harness_window_switches_the_force_by_time(gait2d):
     """harness.window_s = (t0, t1): the wrench is the harness's inside [t0, t1), zero outside."""
     import jax.numpy as jnp
-    from mjxgait.body.model import HarnessConfig, apply_harness
     d = gait2d.make_data()
     d = d.replace(qpos=d.qpos.at[gait2d.pelvis_qpos[1]].add(-0.1))      # lower: the elastic pulls
     always = apply_harness(gait2d, HarnessConfig(), d).xfrc_applied[gait2d.pelvis_body]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mjxgait.body import model as mdl
+from mjxgait.body.fibers import rigid_passive
 from mjxgait.body import muscle as msl
 from mjxgait.core.types import MUSCLE_NAMES
 
@@ -132,7 +133,17 @@ def test_rigid_passive_force_is_mujocos():
         mujoco.mj_forward(m, d)
         a = gm.muscle_actuator_ids
         lmn = (d.actuator_length[a] - gm.lslack) / gm.lopt
-        np.testing.assert_allclose(np.asarray(mdl._rigid_passive(gm, jnp.asarray(lmn))), -d.actuator_force[a],
+        np.testing.assert_allclose(np.asarray(rigid_passive(gm, jnp.asarray(lmn))), -d.actuator_force[a],
                                    rtol=1e-4, atol=1e-3)
         checked += int(np.sum(-d.actuator_force[a] > 1.0))
     assert checked >= 3                                  # some muscles were really stretched
+
+
+def test_config_choices_of_muscle_model_are_the_registry():
+    """``muscle.model`` accepts exactly :data:`MUSCLE_MODELS`' names (read from its source, so
+    that a new model is one class plus one registry line), and refuses others by name."""
+    from mjxgait.body.muscle import MUSCLE_MODELS
+    from mjxgait.scenario import config
+    assert config.MUSCLE_MODEL_NAMES == tuple(MUSCLE_MODELS) == config.CHOICES["muscle.model"]
+    with pytest.raises(config.ConfigError, match="muscle.model"):
+        config.load_config(None, ["muscle.model=springy"])

@@ -1,4 +1,6 @@
 """§4.3.2 objectives and the weighted composite on synthetic Trajectories."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -6,9 +8,18 @@ import pytest
 
 from mjxgait.analysis import objectives as O
 from mjxgait.analysis.reference import load_default_reference, periodic_interp
-from mjxgait.core.types import JOINT_NAMES, Trajectory
+from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES, Trajectory
+from mjxgait.scenario.config import load_config
 
 DT, T = 0.01, 600
+REF = load_default_reference()
+SIGNALS = (*JOINT_NAMES, *(f"emg.{m}" for m in MUSCLE_NAMES))
+KW = dict(dt=DT, reference=REF, signals=SIGNALS, periods=np.linspace(0.8, 2.0, 25).round(4), body_mass=74.53)
+
+
+def objective(weights, **settings):
+    """The config's objective section with these weights and settings (n_shifts 50 here)."""
+    return dataclasses.replace(load_config().objective, weights=weights, **{"n_shifts": 50, **settings})
 
 
 def traj(period=1.05, t0=0.2, speed=1.2, fall_at=None, power=(10.0, -5.0), noise=0.0, seed=0):
@@ -49,7 +60,8 @@ def test_distance_speed_work_optimval(batch):
 
 def test_composite_and_terms(batch):
     weights = {"xcorr": 1.0, "distance": 0.1, "work": -1e-3, "speed_target": 0.5}
-    fit, terms = jax.jit(lambda b: O.evaluate(b, weights, dt=DT, xcorr_kw=dict(skip_s=1.0)))(batch)
+    o = objective(weights, skip_s=1.0)
+    fit, terms = jax.jit(lambda b: O.evaluate(b, o, **KW))(batch)
     exp = sum(w * terms[k] for k, w in weights.items())
     np.testing.assert_allclose(fit, exp, rtol=1e-5)
     x = np.asarray(terms["xcorr"])
@@ -62,15 +74,14 @@ def test_composite_and_terms(batch):
 def test_nan_candidate_gets_fail_fitness(batch):
     bad = batch._replace(joint_angle=batch.joint_angle.at[0, 300:].set(jnp.nan),
                          pelvis_pos=batch.pelvis_pos.at[0, 300:].set(jnp.nan))
-    fit, _ = O.evaluate(bad, {"xcorr": 1.0, "distance": 1.0}, dt=DT, fail_fitness=-7.0,
-                        xcorr_kw=dict(skip_s=1.0))
+    fit, _ = O.evaluate(bad, objective({"xcorr": 1.0, "distance": 1.0}, skip_s=1.0), fail_fitness=-7.0, **KW)
     assert float(fit[0]) == -7.0 and np.all(np.isfinite(np.asarray(fit)))
     assert float(fit[2]) != -7.0
 
 
 def test_bad_inputs(batch):
     with pytest.raises(ValueError, match="unknown objective terms"):
-        O.evaluate(batch, {"beauty": 1.0})
+        O.evaluate(batch, objective({"beauty": 1.0}), **KW)
     with pytest.raises(ValueError, match="unknown signal"):
         O.trajectory_signals(batch, ["elbow_r"])
 
@@ -81,8 +92,8 @@ def test_joint_rmse_sees_amplitude_that_xcorr_ignores():
     exact = traj()
     big = exact._replace(joint_angle=3.0 * exact.joint_angle)
     b = stack([exact, big])
-    kw = dict(signals=tuple(JOINT_NAMES), skip_s=1.0)
-    _, terms = O.evaluate(b, {"xcorr": 1.0, "joint_rmse": 1.0}, dt=DT, xcorr_kw=kw)
+    _, terms = O.evaluate(b, objective({"xcorr": 1.0, "joint_rmse": 1.0}, skip_s=1.0),
+                          **dict(KW, signals=tuple(JOINT_NAMES)))
     x, r = np.asarray(terms["xcorr"]), -np.asarray(terms["joint_rmse"])
     assert x[0] > 0.97 and x[1] > 0.97                  # shape only: both look human
     assert r[0] < 0.03                                    # [rad], grid error of period/phase only
@@ -103,12 +114,38 @@ def test_grf_rmse_and_foot_load_see_unloaded_feet():
     unloaded = exact._replace(grf_heel=half, grf_toe=half)
     spiky = exact._replace(grf_heel=5.0 * grf ** 4 / np.max(grf) ** 3, grf_toe=half)
     b = stack([loaded, unloaded, spiky])
-    kw = dict(signals=(*JOINT_NAMES, *O.GRF_NAMES), skip_s=1.0)
-    _, terms = O.evaluate(b, {"xcorr": 1.0, "grf_rmse": 1.0, "foot_load": 1.0}, dt=DT, xcorr_kw=kw)
+    o = objective({"xcorr": 1.0, "grf_rmse": 1.0, "foot_load": 1.0}, skip_s=1.0)
+    _, terms = O.evaluate(b, o, **dict(KW, signals=(*JOINT_NAMES, *O.GRF_NAMES)))
     r, fl = -np.asarray(terms["grf_rmse"]), np.asarray(O.foot_load(b, 1.0, DT))
     np.testing.assert_allclose(fl[0], np.mean(np.sum(grf[t >= 1.0], -1)), rtol=1e-4)
     assert r[0] < 0.05 and r[1] > 0.3 and r[2] > 0.3                     # [BW]
-    assert fl[1] == 0.0 and abs(float(terms["foot_load"][1]) + O.TARGET_FOOT_LOAD) < 1e-6
+    assert fl[1] == 0.0 and abs(float(terms["foot_load"][1]) + o.target_foot_load) < 1e-6
     assert float(terms["foot_load"][0]) > float(terms["foot_load"][1])
     with pytest.raises(ValueError, match="grf_rmse"):
-        O.evaluate(b, {"grf_rmse": 1.0}, dt=DT, xcorr_kw=dict(signals=tuple(JOINT_NAMES), skip_s=1.0))
+        O.evaluate(b, objective({"grf_rmse": 1.0}, skip_s=1.0), **dict(KW, signals=tuple(JOINT_NAMES)))
+
+
+def _late_alive(x):
+    """A term by location (``"test_objectives:_late_alive"``): [s] alive after skip_s."""
+    return jnp.sum(x.mask, -1) * x.dt
+
+
+def test_a_term_is_one_function_and_one_entry(batch, monkeypatch):
+    """Registering a term: a function of the Inputs plus an entry in TERMS; its weight comes
+    from the objective section, its settings too (here o.skip_s through x.mask)."""
+    def late_alive(x: O.Inputs):
+        return jnp.sum(x.mask, -1) * x.dt                      # [s] alive after skip_s
+    monkeypatch.setitem(O.TERMS, "late_alive", O.Term(late_alive))
+    o = objective({"late_alive": 2.0, "distance": 1.0}, skip_s=1.0)
+    fit, terms = O.evaluate(batch, o, **KW)
+    np.testing.assert_allclose(terms["late_alive"], [T * DT - 1.0 + DT, 3.0 - 1.0, T * DT - 1.0 + DT], atol=2 * DT)
+    np.testing.assert_allclose(fit, 2.0 * terms["late_alive"] + terms["distance"], rtol=1e-6)
+    # a term that is not always computed appears only when weighted
+    monkeypatch.setitem(O.TERMS, "late_alive", O.Term(late_alive, always=False))
+    assert "late_alive" not in O.evaluate(batch, objective({"distance": 1.0}), **KW)[1]
+    # the settings come from the section: another skip_s gives another value
+    _, t2 = O.evaluate(batch, objective({"late_alive": 1.0}, skip_s=2.0), **KW)
+    np.testing.assert_allclose(terms["late_alive"] - t2["late_alive"], [1.0, 1.0, 1.0], atol=2 * DT)
+    # the same function registered by its location (no import in objectives.py)
+    monkeypatch.setitem(O.TERMS, "late_alive", O.Term(f"{__name__}:_late_alive"))
+    np.testing.assert_allclose(O.evaluate(batch, o, **KW)[1]["late_alive"], terms["late_alive"])

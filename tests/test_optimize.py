@@ -65,19 +65,20 @@ def test_config_validation():
 # -- CMA-ES ---------------------------------------------------------------------------------
 def test_cma_improves_sphere_and_rosenbrock(spec6):
     f0 = float(sphere(jnp.asarray(spec6.defaults())))                     # -6
-    r = run_cmaes(sphere, spec6, CMAConfig(population=16, generations=40, seed=3), progress=False)
+    r = run_cmaes(sphere, spec6, CMAConfig(sigma_init=0.2, population=16, generations=40, seed=3), progress=False)
     assert r.best_fitness > 1e-3 * f0, (r.best_fitness, f0)
     assert np.allclose(r.best_theta, 1.0, atol=0.05)
     assert r.history.shape == (40, len(HISTORY_COLUMNS)) and r.history[-1, 6] == r.best_fitness
     spec = box_spec(4, default=-1.0, lo=-2.0, hi=2.0)
     f0 = float(rosenbrock(jnp.asarray(spec.defaults())))                   # -1212
-    r = run_cmaes(rosenbrock, spec, CMAConfig(population=16, generations=120, seed=0), progress=False)
+    r = run_cmaes(rosenbrock, spec, CMAConfig(sigma_init=0.2, population=16, generations=120, seed=0), progress=False)
     assert r.best_fitness > -0.5 and r.best_fitness > 1e-3 * f0, r.best_fitness
 
 
 def test_sep_cma_improves_sphere():
     spec = box_spec(10)
-    r = run_cmaes(sphere, spec, CMAConfig(population=12, generations=50, strategy="sep_cma"), progress=False)
+    r = run_cmaes(sphere, spec, CMAConfig(sigma_init=0.2, population=12, generations=50, strategy="sep_cma"),
+                  progress=False)
     assert r.best_fitness > -0.01, r.best_fitness
     assert "C" in type(r.state.es).__dataclass_fields__ and r.state.es.C.shape == (10,)   # diagonal
 
@@ -104,7 +105,7 @@ def test_bounds_never_violated(spec6, bounds, sigma, gens, atol):
 
 
 def test_nan_half_population_keeps_state_finite(spec6):
-    cfg = CMAConfig(population=16, generations=25, seed=1)
+    cfg = CMAConfig(sigma_init=0.2, population=16, generations=25, seed=1)
     pop = cfg.population
 
     def half_nan(theta):                  # every other candidate "blows up"
@@ -124,7 +125,7 @@ def test_nan_half_population_keeps_state_finite(spec6):
 
 
 def test_failed_mask_and_all_failed(spec6):
-    cfg = CMAConfig(population=8)
+    cfg = CMAConfig(sigma_init=0.2, population=8)
 
     def liar(theta):                      # failed candidates claim a huge (or +inf) fitness
         f = sphere(theta)
@@ -157,11 +158,11 @@ def test_generation_traced_once(spec6, tmp_path):
         traces.append(theta.shape)            # runs only while tracing
         return sphere(theta)
 
-    run_cmaes(counted, spec6, CMAConfig(population=8, generations=15), progress=False,
+    run_cmaes(counted, spec6, CMAConfig(sigma_init=0.2, population=8, generations=15), progress=False,
               out_dir=tmp_path, checkpoint_every=4)
     assert len(traces) == 1
     traces.clear()                            # IPOP: one trace per population size, no more
-    r = run_cmaes(counted, spec6, CMAConfig(population=8, generations=15, restarts=2, tol_fun=1e9,
+    r = run_cmaes(counted, spec6, CMAConfig(sigma_init=0.2, population=8, generations=15, restarts=2, tol_fun=1e9,
                                             stall_generations=3), progress=False)
     assert r.restarts == 2 and r.population == 32
     assert sorted(s[0] for s in traces) == [8, 16, 32]
@@ -184,11 +185,11 @@ def test_last_population_and_terms(spec6, tmp_path):
 
 
 def test_chunked_matches_unchunked(spec6):
-    cfg = CMAConfig(population=16)
+    cfg = CMAConfig(sigma_init=0.2, population=16)
     s0, k = init_state(spec6, cfg), jax.random.PRNGKey(4)
     _, a = make_generation(sphere, spec6, cfg)(s0, k)
-    _, b = make_generation(sphere, spec6, CMAConfig(population=16, chunk=5))(s0, k)   # padded blocks
-    _, c = make_generation(lambda t: sphere(t), spec6, CMAConfig(population=16, chunk=4),
+    _, b = make_generation(sphere, spec6, CMAConfig(sigma_init=0.2, population=16, chunk=5))(s0, k)   # padded blocks
+    _, c = make_generation(lambda t: sphere(t), spec6, CMAConfig(sigma_init=0.2, population=16, chunk=4),
                            per_candidate=True)(s0, k)
     for x in (b, c):
         assert np.allclose(np.asarray(x.best_theta), np.asarray(a.best_theta), atol=1e-6)
@@ -200,12 +201,12 @@ def test_chunked_matches_unchunked(spec6):
 # lock: mujoco 4.1.0; the old environment's float round-off differed in the last bits):
 # best fitness, best theta and final CMA mean (z) / step size, as float.hex of the float32 values.
 PRE_SPLIT = {
-    "plain": (dict(population=8, generations=6, seed=7), "-0x1.5f42280000000p+9",
+    "plain": (dict(sigma_init=0.2, population=8, generations=6, seed=7), "-0x1.5f42280000000p+9",
               ["0x1.c590f80000000p-1", "0x1.0c8ff80000000p-1", "-0x1.1a54800000000p-3", "-0x1.040e300000000p-1",
                "0x1.a562c00000000p+0", "0x1.35c66e0000000p+2"],
               ["0x1.ca989e0000000p-2", "0x1.ae76520000000p-2", "0x1.206ed60000000p-1", "0x1.db7af20000000p-2",
                "0x1.41ae840000000p-1", "0x1.0839440000000p+0"], "0x1.6393fe0000000p-3", 8),
-    "ipop": (dict(population=8, generations=9, seed=7, restarts=2, tol_fun=1e9, stall_generations=2),
+    "ipop": (dict(sigma_init=0.2, population=8, generations=9, seed=7, restarts=2, tol_fun=1e9, stall_generations=2),
              "-0x1.15fb0c0000000p+7",
              ["0x1.c102880000000p-1", "0x1.5c31b00000000p+0", "0x1.364d580000000p+0", "0x1.31b0700000000p+0",
               "0x1.eca0000000000p+0", "0x1.9405500000000p+1"],
@@ -260,7 +261,8 @@ def test_callbacks_order_and_stop(spec6):
         def close(self):
             events.append(("close",))
 
-    r = run_cmaes(sphere, spec6, CMAConfig(population=8, generations=5), callbacks=[Recorder()], progress=False)
+    r = run_cmaes(sphere, spec6, CMAConfig(sigma_init=0.2, population=8, generations=5), callbacks=[Recorder()],
+                  progress=False)
     assert r.stop_reason == "callback" and r.generations == 2
     assert events == [("start", 0, False), ("compile", 8, False), ("compile", 8, True), ("gen", 1, 1, False),
                       ("gen", 2, 2, False), ("end", "callback", 2), ("close",)]
@@ -273,7 +275,7 @@ class Killed(Exception):
 @pytest.mark.parametrize("restart", [False, True])
 def test_resume_is_bit_identical(spec6, tmp_path, restart):
     kw = dict(restarts=1, tol_fun=1e9, stall_generations=2) if restart else {}
-    cfg = CMAConfig(population=8, generations=6, seed=7, **kw)
+    cfg = CMAConfig(sigma_init=0.2, population=8, generations=6, seed=7, **kw)
     full = run_cmaes(rosenbrock, spec6, cfg, out_dir=tmp_path / "a", checkpoint_every=3, progress=False)
 
     class Kill(Callback):
@@ -304,11 +306,11 @@ def test_resume_is_bit_identical(spec6, tmp_path, restart):
     again = run_cmaes(rosenbrock, spec6, cfg, out_dir=tmp_path / "b", resume=True, progress=False)
     assert np.array_equal(again.last_population["theta"], pa["theta"])
     # continuing a finished run to more generations works; a different config is refused
-    more = run_cmaes(rosenbrock, spec6, CMAConfig(population=8, generations=8, seed=7, **kw),
+    more = run_cmaes(rosenbrock, spec6, CMAConfig(sigma_init=0.2, population=8, generations=8, seed=7, **kw),
                      out_dir=tmp_path / "b", resume=True, progress=False)
     assert more.generations == 8 and more.best_fitness >= full.best_fitness
     with pytest.raises(ValueError, match="another config"):
-        run_cmaes(rosenbrock, spec6, CMAConfig(population=8, generations=8, seed=8, **kw),
+        run_cmaes(rosenbrock, spec6, CMAConfig(sigma_init=0.2, population=8, generations=8, seed=8, **kw),
                   out_dir=tmp_path / "b", resume=True, progress=False)
     with pytest.raises(FileNotFoundError):
         run_cmaes(rosenbrock, spec6, cfg, out_dir=tmp_path / "none", resume=True, progress=False)
@@ -351,7 +353,7 @@ def test_interrupt_in_the_first_generation_resumes(spec6, tmp_path):
     """Generation 0 (initial state and key) is checkpointed before the first compile, so a
     Ctrl-C inside generation 1 (here: while it is traced) leaves a resumable run that then
     equals an uninterrupted one."""
-    cfg = CMAConfig(population=8, generations=4, seed=11)
+    cfg = CMAConfig(sigma_init=0.2, population=8, generations=4, seed=11)
     full = run_cmaes(sphere, spec6, cfg, out_dir=tmp_path / "a", checkpoint_every=3, progress=False)
 
     def ctrl_c(theta):
@@ -367,7 +369,7 @@ def test_interrupt_in_the_first_generation_resumes(spec6, tmp_path):
 
 
 def test_max_wall_s_ends_the_run_normally(spec6, tmp_path):
-    r = run_cmaes(sphere, spec6, CMAConfig(population=16, generations=50, seed=3, max_wall_s=1e-9),
+    r = run_cmaes(sphere, spec6, CMAConfig(sigma_init=0.2, population=16, generations=50, seed=3, max_wall_s=1e-9),
                   out_dir=tmp_path, progress=False)
     assert r.stop_reason == "wall_time" and r.generations == 1
     assert (tmp_path / "best_params.json").is_file() and (tmp_path / "checkpoint.npz").is_file()

@@ -15,7 +15,7 @@ import pytest
 from mjxgait.core import par_file as pf
 from mjxgait.core.errors import ConfigWarning
 from mjxgait.core.params import Param, ParamError, ParamSpec
-from mjxgait.spinal.scone_gait import scone_gait_spec
+from mjxgait.spinal.scone_table import scone_gait_spec
 
 DATA = Path(__file__).parent / "data"
 SAMPLE = DATA / "handwritten_sample.par"

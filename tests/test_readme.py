@@ -16,8 +16,8 @@ PKG = ROOT / "mjxgait"
 #: the package fails test_every_figure_the_package_writes_is_listed until it is added here)
 WRITERS = {
     "simulate": ("output/report.py", "output/plots_gait.py"),
-    "sweep": ("cli/sweep.py",),
-    "sensitivity": ("cli/sensitivity.py",),
+    "sweep": ("cli/api/sweep.py",),
+    "sensitivity": ("cli/api/sensitivity.py",),
     "thesis": ("output/thesis_report.py",),
 }
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mjxgait.analysis import reference as R
+from mjxgait.analysis import reference_sources as S
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -99,6 +100,17 @@ def test_missing_or_bad_reference_file(tmp_path, monkeypatch):
         R.load_reference(tmp_path / "partial.npz")
 
 
+def test_loaded_reference_records_its_file(ref, tmp_path, monkeypatch):
+    import hashlib
+    assert ref.path == str(R.DEFAULT_REFERENCE_FILE.resolve())
+    assert ref.sha256 == hashlib.sha256(R.DEFAULT_REFERENCE_FILE.read_bytes()).hexdigest()
+    sub = ref.select(["knee_r"]).resample(50)
+    assert (sub.path, sub.sha256) == (ref.path, ref.sha256)
+    R.save_reference(ref, tmp_path / "r.npz")
+    monkeypatch.setenv("MJXGAIT_REFERENCE", str(tmp_path / "r.npz"))   # the loader reads it
+    assert R.load_default_reference().path == str((tmp_path / "r.npz").resolve())
+
+
 def test_save_load_roundtrip(ref, tmp_path):
     R.save_reference(ref, tmp_path / "r.npz")
     r2 = R.load_reference(tmp_path / "r.npz")
@@ -120,12 +132,12 @@ def test_phase_csv_loader(tmp_path):
         50,3,0.3
         75,4,0.4
     """)
-    t = R.load_phase_csv(p, n_rows=4, required=["a_mean"])
+    t = S.load_phase_csv(p, n_rows=4, required=["a_mean"])
     np.testing.assert_allclose(t["phase"], [0, 0.25, 0.5, 0.75])
-    m, s = R.mean_std_columns(t, ["a"])
+    m, s = S.mean_std_columns(t, ["a"])
     np.testing.assert_allclose(m, [[1, 2, 3, 4]]) and np.testing.assert_allclose(s[0, -1], 0.4)
     with pytest.raises(ValueError, match="missing mean/std"):
-        R.mean_std_columns(t, ["b"])
+        S.mean_std_columns(t, ["b"])
 
 
 @pytest.mark.parametrize("body,kw,msg", [
@@ -142,7 +154,7 @@ def test_phase_csv_malformed(tmp_path, body, kw, msg):
     p = tmp_path / "bad.csv"
     p.write_text(body)
     with pytest.raises(ValueError, match=msg):
-        R.load_phase_csv(p, **kw)
+        S.load_phase_csv(p, **kw)
 
 
 def test_mot_loader(tmp_path):
@@ -158,17 +170,17 @@ def test_mot_loader(tmp_path):
         0.01\t11.0\t-6.0
         0.02\t12.5\t-7.0
     """)
-    d = R.load_mot(p)
+    d = S.load_mot(p)
     np.testing.assert_allclose(d["time"], [0, 0.01, 0.02])
     np.testing.assert_allclose(d["knee_angle_r"], [-5, -6, -7]) and float(d["_in_degrees"]) == 1
     with pytest.raises(ValueError, match="endheader"):
-        R.load_mot(write(tmp_path / "a.mot", "time a\n0 1\n"))
+        S.load_mot(write(tmp_path / "a.mot", "time a\n0 1\n"))
     with pytest.raises(ValueError, match="'time'"):
-        R.load_mot(write(tmp_path / "b.mot", "endheader\nt a\n0 1\n"))
+        S.load_mot(write(tmp_path / "b.mot", "endheader\nt a\n0 1\n"))
     with pytest.raises(ValueError, match="non-numeric"):
-        R.load_mot(write(tmp_path / "c.mot", "endheader\ntime a\n0 1\n0.1 abc\n"))
+        S.load_mot(write(tmp_path / "c.mot", "endheader\ntime a\n0 1\n0.1 abc\n"))
     with pytest.raises(ValueError, match="not found"):
-        R.load_mot(tmp_path / "missing.mot")
+        S.load_mot(tmp_path / "missing.mot")
 
 
 # ------------------------------------------------------------------ preprocessing
@@ -214,7 +226,7 @@ def test_symmetrise_half_shift():
 def test_myoassist_conversion():
     tab = {f"{p}_{j}": np.array([v]) for p in ("ipsi", "contra")
            for j, v in (("hip", 150.0), ("knee", 170.0), ("ankle", 80.0))}
-    out = R.myoassist_to_opensim_deg(tab)
+    out = S.myoassist_to_opensim_deg(tab)
     assert out["hip_r"][0] == 30.0 and out["knee_r"][0] == -10.0 and out["ankle_l"][0] == 10.0
 
 
@@ -228,7 +240,7 @@ def test_build_matches_shipped(ref, tmp_path):
     np.testing.assert_allclose(built.mean, ref.mean, atol=1e-6)
     np.testing.assert_allclose(built.std, ref.std, atol=1e-6)
     # the stride mean agrees with the published mean table (in the cycle interior)
-    kin = R.load_phase_csv(SHARED / "falisse2019_subject1_walking" / "kinematics_mean_std.csv")
+    kin = S.load_phase_csv(SHARED / "falisse2019_subject1_walking" / "kinematics_mean_std.csv")
     knee = np.deg2rad(kin["knee_angle_mean"])
     np.testing.assert_allclose(R.periodic_interp(built.mean[1], np.linspace(0, 1, 100)[10:80]),
                                knee[10:80], atol=2e-3)
@@ -251,14 +263,14 @@ def test_reference_from_mot(ref, tmp_path):
     lines += ["\t".join(f"{v:.6f}" for v in row) for row in zip(t, *cols.values())]
     p = tmp_path / "walk.mot"
     p.write_text("\n".join(lines) + "\n")
-    r = R.reference_from_mot(p, t_ic=t_ic, dt=0.0007)
+    r = S.reference_from_mot(p, t_ic=t_ic, dt=0.0007)
     assert abs(r.stride_time_s - P) < 0.01
     assert r.signal_names == JOINT_NAMES and np.all(np.isnan(r.std))
     err = np.abs(r.mean - ref.mean[:6])
     assert err.max() < 0.04, err.max(1)          # drift of 2 deg/s blended away, shape kept
     np.testing.assert_allclose(r.mean[3:], R.half_shift(r.mean[:3]), atol=1e-9)
     with pytest.raises(ValueError, match="shorter than one period"):
-        R.reference_from_mot(p, t_ic=1.0, period=P)
+        S.reference_from_mot(p, t_ic=1.0, period=P)
     q = write(tmp_path / "few.mot", "endheader\ntime hip_flexion_r\n0 1\n0.1 2\n")
     with pytest.raises(ValueError, match="missing columns"):
-        R.reference_from_mot(q)
+        S.reference_from_mot(q)

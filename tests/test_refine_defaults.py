@@ -1,5 +1,6 @@
-"""Refinement defaults per problem class (mjxgait.search.refine.problem_class / refine_settings) and
-the sweep's refine summary with its matched random-sign baseline."""
+"""The refinement default (mjxgait.search.refine.REFINE_DEFAULT), its resolution from a config
+(mjxgait.scenario.runs.problem_class / refine_settings) and the sweep's refine summary with its
+matched random-sign baseline."""
 import json
 import math
 
@@ -9,7 +10,8 @@ import pytest
 
 from mjxgait import load_config
 from mjxgait.core.params import Param, ParamSpec
-from mjxgait.search.refine import AUTO, REFINE_DEFAULTS, problem_class, random_sign_baseline, refine_settings
+from mjxgait.scenario.runs import AUTO, problem_class, refine_settings
+from mjxgait.search.refine import REFINE_DEFAULT, RefineSettings, random_sign_baseline
 
 
 @pytest.mark.parametrize("name, cls", [("single_joint", "held"), ("default", "harness"),
@@ -28,15 +30,19 @@ def test_class_rule_follows_harness_and_arch():
 def test_refine_settings_auto_and_explicit():
     cfg = load_config("human_walk", ["duration_s=0.3"])
     rs = refine_settings(cfg)
-    d = REFINE_DEFAULTS["contact"]
-    assert rs["class"] == "contact" and rs["steps"] == d["steps"] and rs["lr"] == d["lr"]
-    assert rs["n_perturb"] == d["n_perturb"] and rs["perturb_scale"] == d["perturb_scale"]
-    assert rs["duration_s"] == min(d["duration_s"], 0.3)                 # capped at the run
+    d = REFINE_DEFAULT
+    assert isinstance(rs, RefineSettings) and problem_class(cfg) == "contact"
+    assert rs.steps == d.steps and rs.lr == d.lr
+    assert rs.n_perturb == d.n_perturb and rs.perturb_scale == d.perturb_scale
+    assert rs.duration_s == min(d.duration_s, 0.3)                       # capped at the run
+    assert rs.clip == cfg.optimizer.refine_clip
     rs = refine_settings(load_config("human_walk", ["optimizer.refine_steps=7", "optimizer.refine_lr=0.5",
                                                     "optimizer.refine_perturb=0"]))
-    assert (rs["steps"], rs["lr"], rs["n_perturb"]) == (7, 0.5, 0)
+    assert (rs.steps, rs.lr, rs.n_perturb) == (7, 0.5, 0)
+    rs = refine_settings(load_config("human_walk", ["optimizer.refine_perturb=3"]))
+    assert rs.n_perturb == 3 and rs.perturb_scale == 0.05                 # the default scale
     rs = refine_settings(load_config("single_joint"))
-    assert rs["steps"] == REFINE_DEFAULTS["held"]["steps"]
+    assert rs.steps == REFINE_DEFAULT.steps == 0                          # off in every class
     cfg = load_config("default")
     assert cfg.optimizer.refine_steps == AUTO["steps"]             # the embedded default is "auto"
 
@@ -70,7 +76,7 @@ def test_sweep_summary_reports_refine_gain_and_baseline(tmp_path):
     for k in ("best_score", "generations", "population", "wall_s", "sim_seconds", "best_params"):
         assert k in s                                                     # SPEC contract kept
     r = s["refine"]
-    assert r["class"] == "harness" and r["steps"] == 2 and r["n_perturb"] == REFINE_DEFAULTS["harness"]["n_perturb"]
+    assert r["class"] == "harness" and r["steps"] == 2 and r["n_perturb"] == REFINE_DEFAULT.n_perturb
     assert r["evaluations"] >= 1 and r["gradient_rollouts"] == 2 * max(1, r["n_perturb"])
     b = r["baseline"]
     assert b["kind"] == "random_sign" and b["evaluations"] == r["evaluations"]

@@ -10,7 +10,8 @@ from mjxgait.spinal.neurons import ALPHA0, sn
 from mjxgait.spinal import reflex as rx
 from mjxgait.core.types import MUSCLE_NAMES, MUSCLES_PER_LEG, Sensors
 
-SPEC = rx.reflex_spec()
+BW = body_facts("gait2d").body_weight                           # 731.15 N
+SPEC = rx.reflex_spec(body_weight=BW)
 P0 = jnp.asarray(SPEC.defaults())
 R = {g: MUSCLES_PER_LEG.index(m) for g, m in rx.GROUP_MUSCLE.items()}      # right leg index
 L = {g: i + len(MUSCLES_PER_LEG) for g, i in R.items()}                    # left leg index
@@ -42,7 +43,7 @@ def test_group_mapping_is_data():
 
 
 def test_spec_names_defaults_bounds():
-    spec = rx.reflex_spec("bal")
+    spec = rx.reflex_spec("bal", body_weight=BW)
     assert spec.n_all == len(rx.PARAM_KEYS) and all(n.startswith("bal.") for n in spec.names)
     d = SPEC.defaults()
     assert np.all(SPEC.lower(False) <= d) and np.all(d <= SPEC.upper(False))
@@ -50,7 +51,7 @@ def test_spec_names_defaults_bounds():
     assert d[SPEC.index("reflex.sn_fall.alpha")] == pytest.approx(51.184, rel=1e-4)  # Table B.2
     # Table B.2 SNG: alpha 0.03/N, theta0 0 -> threshold 6/0.03 = 200 N = 0.274 BW
     a = d[SPEC.index("reflex.sn_ground.alpha")]
-    bw = body_facts().body_weight                                   # gait2d, 731.15 N
+    bw = BW
     assert ALPHA0 / a * bw == pytest.approx(200.0, rel=1e-4)
     assert float(sn(200.0 / bw, a, 0.0)) == pytest.approx(0.5, abs=1e-4)
     d2 = rx.reflex_spec(body_weight=2 * bw).defaults()              # the slope scales with it
@@ -144,13 +145,12 @@ def test_outputs_bounded_for_random_sensors_and_params(drive):
     P = jax.random.uniform(k[7], (n, SPEC.n_all), minval=SPEC.lower(False), maxval=SPEC.upper(False))
     u = np.asarray(jax.vmap(drive)(P, S))
     assert u.shape == (n, 18) and np.all(np.isfinite(u))
-    assert u.min() >= 0.0 and u.max() <= 1.0
     assert u.max() == 1.0 and u.min() == 0.0                         # the clip is reached both ways
 
 
 @pytest.fixture(scope="module")
 def ctrl():
-    return rx.ReflexController(dt=0.005)
+    return rx.ReflexController(rx.reflex_spec(ta_length_max=rx.STANDING_TA_LENGTH_MAX, body_weight=BW), dt=0.005)
 
 
 @pytest.fixture(scope="module")
@@ -182,8 +182,8 @@ def test_loop_delays(ctrl, run_ticks):
     # the first ticks release the tonic pre-stimulation held in the buffer
     assert u[0, R["SOL"]] == pytest.approx(float(P0[SPEC.index("reflex.prestim.SOL")]))
     with pytest.raises(ValueError):
-        rx.ReflexController(spec=rx.reflex_spec() + rx.reflex_spec("x"))
-    nodelay = rx.ReflexController(spec=rx.reflex_spec("bal"), dt=0.005, delays=None)
+        rx.ReflexController(spec=SPEC + rx.reflex_spec("x", body_weight=BW))
+    nodelay = rx.ReflexController(spec=rx.reflex_spec("bal", body_weight=BW), dt=0.005, delays=None)
     assert max(nodelay.ticks) == 0 and nodelay.init(P0).buffer.shape == (1, 18)
 
 

@@ -8,14 +8,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjxgait.body.model import body_facts
 from mjxgait.spinal import reflex_gait as rg
+from mjxgait.spinal.leg import leg_angle
 from mjxgait.scenario.config import ConfigError, load_config
 from mjxgait.scenario.experiment import make_controller_from_config
 from mjxgait.core.types import MUSCLE_NAMES, Sensors
 
 M = {n: i for i, n in enumerate(MUSCLE_NAMES)}
 DT = 0.005
-CTRL = {v: rg.GaitReflexController(variant=v, dt=DT) for v in rg.VARIANTS}
+BODY = body_facts("gait2d")
+CTRL = {v: rg.GaitReflexController(variant=v, dt=DT, thigh=BODY.thigh, shank=BODY.shank) for v in rg.VARIANTS}
 
 
 @pytest.fixture(scope="module")
@@ -136,11 +139,12 @@ def test_stance_swing_switch_and_double_support(run):
 
 
 def test_leg_angle_geometry():
-    assert float(rg.leg_angle(0.0, 0.0, 0.0)) == pytest.approx(math.pi / 2)
-    assert float(rg.leg_angle(0.5, 0.0, 0.0)) == pytest.approx(math.pi / 2 - 0.5, abs=1e-6)
-    assert float(rg.leg_angle(0.5, 0.0, 0.2)) == pytest.approx(math.pi / 2 - 0.3, abs=1e-6)
+    gait2d = (BODY.thigh, BODY.shank)
+    assert float(leg_angle(0.0, 0.0, 0.0, *gait2d)) == pytest.approx(math.pi / 2)
+    assert float(leg_angle(0.5, 0.0, 0.0, *gait2d)) == pytest.approx(math.pi / 2 - 0.5, abs=1e-6)
+    assert float(leg_angle(0.5, 0.0, 0.2, *gait2d)) == pytest.approx(math.pi / 2 - 0.3, abs=1e-6)
     # knee flexion moves the ankle back (alpha up), about half the knee angle for equal segments
-    a = float(rg.leg_angle(0.0, -0.4, 0.0, 0.4, 0.4))
+    a = float(leg_angle(0.0, -0.4, 0.0, 0.4, 0.4))
     assert a == pytest.approx(math.pi / 2 + 0.2, abs=1e-6)
 
 
@@ -164,28 +168,28 @@ def test_sg2015_swing_hfl_rises_with_leg_angle_error(run):
 
 def test_config_registration():
     cfg = load_config(None, ["controller.arch=reflex_gait", "controller.options.variant=sg2015"])
-    c = make_controller_from_config(cfg)
+    c = make_controller_from_config(cfg, BODY)
     assert isinstance(c, rg.GaitReflexController) and c.variant == "sg2015"
     with pytest.raises(ConfigError, match="variant"):
         make_controller_from_config(load_config(None, ["controller.arch=reflex_gait",
-                                                       "controller.options.variant=gh2011"]))
+                                                       "controller.options.variant=gh2011"]), BODY)
 
 
 def test_walk_start_pose_touches_ground_and_shipped_params_load():
     import mujoco
     from mjxgait.body import model as mdl
-    from mjxgait.body import sim
+    from mjxgait.body import init_state
     from mjxgait.scenario.config import SWEEPS_DIR
     gm = mdl.load_model("gait2d")
-    q = sim.pose_qpos(gm, "walk")
-    assert np.allclose(q[gm.joint_qpos], [sim.WALK_POSE[n] for n in ("hip_r", "knee_r", "ankle_r",
+    q = init_state.pose_qpos(gm, "walk")
+    assert np.allclose(q[gm.joint_qpos], [init_state.WALK_POSE[n] for n in ("hip_r", "knee_r", "ankle_r",
                                                                       "hip_l", "knee_l", "ankle_l")])
     d = mujoco.MjData(gm.mj_model)
     d.qpos[:] = q
     mujoco.mj_kinematics(gm.mj_model, d)
     low = d.geom_xpos[gm.foot_geoms, 2] - gm.mj_model.geom_size[gm.foot_geoms, 0]
-    assert low.min() == pytest.approx(-sim.CONTACT_PENETRATION, abs=1e-9)
-    assert np.array_equal(sim.pose_qpos(gm, "stand"), gm.standing_qpos())
+    assert low.min() == pytest.approx(-init_state.CONTACT_PENETRATION, abs=1e-9)
+    assert np.array_equal(init_state.pose_qpos(gm, "stand"), gm.standing_qpos())
     assert gm.segment_lengths == pytest.approx((0.396, 0.43))
     theta = rg.reflex_gait_spec("gh2010").load(SWEEPS_DIR / "params" / "human_walk.json")
     assert theta.shape == (30,)

@@ -73,3 +73,26 @@ def test_video_needs_only_imageio_ffmpeg(tmp_path):
             "    [w.write(np.zeros((32, 32, 3), np.uint8)) for _ in range(3)]\n")
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
     assert (tmp_path / "v.mp4").stat().st_size > 0
+
+
+def test_import_leaves_the_environment_and_render_picks_a_headless_backend(tmp_path):
+    """Importing the module sets nothing; rendering from the Python API, with mujoco imported
+    first and MUJOCO_GL unset, still gets EGL (render.headless_gl) and writes the video."""
+    import os
+    import sys
+    code = ("import os, mujoco, numpy as np\n"
+            "from mjxgait.output import render\n"
+            "assert 'MUJOCO_GL' not in os.environ\n"
+            "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size=\"0.1\"/>"
+            "<body name=\"pelvis\"><freejoint/><geom size=\"0.1\"/></body></worldbody></mujoco>')\n"
+            f"err = render.render_video(m, np.tile(m.qpos0, (6, 1)), 0.05, {str(tmp_path / 'v.mp4')!r}, fps=20)\n"
+            "print(err, os.environ.get('MUJOCO_GL'))\n")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    probe = "import mujoco; from mujoco.egl import GLContext; GLContext(8, 8).make_current()"
+    if subprocess.run([sys.executable, "-c", probe], capture_output=True, env={**env, "MUJOCO_GL": "egl"},
+                      timeout=120).returncode != 0:
+        pytest.skip("no EGL on this machine")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split()[-2:] == ["None", "egl"], r.stdout + r.stderr[-1000:]
+    assert (tmp_path / "v.mp4").stat().st_size > 0

@@ -1,8 +1,8 @@
-"""SCONE's gait-state controller (mjxgait/spinal/scone_gait.py) on hand-built sensors, tick
-by tick (no MJX): each SCONE reflex type's sign and exact delay, the conditional reflex's
-suppression rule, the gait-state transitions of GaitStateController.cpp on synthetic load
-and position inputs, the gating of the reflexes by state, the names of the spec against the
-.par's, and the muscle-name map. One small jit per controller (a scan of its step)."""
+"""SCONE's gait-state controller (mjxgait/spinal/scone_gait.py, scone_states.py,
+scone_table.py) on hand-built sensors, tick by tick (no MJX): each SCONE reflex type's sign
+and exact delay, the conditional reflex's suppression rule, the gait-state transitions of
+GaitStateController.cpp on synthetic load and position inputs, the gating of the reflexes by
+state, the names of the spec against the .par's, and the muscle-name map. One small jit per controller (a scan of its step)."""
 import functools
 
 import jax
@@ -10,15 +10,20 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjxgait.body.model import body_facts
 from mjxgait.core.errors import ConfigError
 from mjxgait.core.types import MUSCLES_PER_LEG, Sensors
 from mjxgait.spinal import registry
 from mjxgait.spinal import scone_gait as sg
+from mjxgait.spinal import scone_states as ss
+from mjxgait.spinal import scone_table as st
 
 DT = 0.005                       # 20 ms = 4 ticks, 10 ms = 2, 5 ms = 1
-CTRL = sg.SconeGaitController(dt=DT)
+BODY = body_facts("gait2d")
+GEO = dict(knee_in_femur=BODY.knee_in_femur, ankle_in_tibia=BODY.ankle_in_tibia, hip_from_com=BODY.hip_from_com)
+CTRL = sg.SconeGaitController(dt=DT, **GEO)
 SPEC = CTRL.spec
-E, LS, LO, SW, LD, UNK = sg.EARLY, sg.LATE, sg.LIFTOFF, sg.SWING, sg.LANDING, sg.UNKNOWN
+E, LS, LO, SW, LD, UNK = ss.EARLY, ss.LATE, ss.LIFTOFF, ss.SWING, ss.LANDING, ss.UNKNOWN
 
 #: the 29 controller lines of SCONE's 2846_0.518_0.517.par (f0914m.GH2010v7.S10CW.D10), in
 #: file order: the names this controller's free parameters must map to, one to one.
@@ -76,14 +81,14 @@ def run(seq, ctrl=CTRL, **over):
     names -> values on top of the defaults."""
     p = ctrl.spec.defaults().copy()
     for k, v in over.items():
-        p[ctrl.spec.index(sg.spec_name(k))] = v
+        p[ctrl.spec.index(st.spec_name(k))] = v
     stacked = jax.tree_util.tree_map(lambda *x: jnp.stack(x), *seq)
     u, aux = _runner(ctrl)(jnp.asarray(p), stacked)
     return np.asarray(u), jax.tree_util.tree_map(np.asarray, aux)
 
 
 def P(name: str) -> float:
-    return float(SPEC.params[SPEC.index(sg.spec_name(name))].default)
+    return float(SPEC.params[SPEC.index(st.spec_name(name))].default)
 
 
 def step_at(n0: int, before: Sensors, after: Sensors, n: int = 12) -> list:
@@ -92,19 +97,19 @@ def step_at(n0: int, before: Sensors, after: Sensors, n: int = 12) -> list:
 
 # -- names --------------------------------------------------------------------------------------
 def test_spec_names_are_the_par_names():
-    assert tuple(sg.par_name(n) for n in SPEC.free_names) == PAR_NAMES
+    assert tuple(st.par_name(n) for n in SPEC.free_names) == PAR_NAMES
     assert SPEC.n_free == 29 and SPEC.n_all == 35
-    fixed = {sg.par_name(n): SPEC.params[SPEC.index(n)].default for n in SPEC.names
+    fixed = {st.par_name(n): SPEC.params[SPEC.index(n)].default for n in SPEC.names
              if not SPEC.params[SPEC.index(n)].free}
     assert fixed == {"landing_threshold": 0.0, "late_stance_threshold": 0.0, "liftoff_threshold": -1.0,
                      "S00011.hamstrings-pelvis_tilt.P0": -0.105, "S00011.glut_max-pelvis_tilt.P0": -0.105,
                      "S00011.iliopsoas-pelvis_tilt.P0": -0.105}
-    assert all(sg.spec_name(sg.par_name(n)) == n for n in SPEC.names)
-    assert sg.state_mask_name("EarlyStance LateStance") == "S00011"
-    assert sg.state_mask_name("Swing Landing") == "S11000"
-    assert sg.state_mask_name("Liftoff") == "S00100"
-    assert sg.parse_scone_value("~-0.175<-1,0>") == (-0.175, -1.0, 0.0, True)
-    assert sg.parse_scone_value("-0.105")[::3] == (-0.105, False)
+    assert all(st.spec_name(st.par_name(n)) == n for n in SPEC.names)
+    assert st.state_mask_name("EarlyStance LateStance") == "S00011"
+    assert st.state_mask_name("Swing Landing") == "S11000"
+    assert st.state_mask_name("Liftoff") == "S00100"
+    assert st.parse_scone_value("~-0.175<-1,0>") == (-0.175, -1.0, 0.0, True)
+    assert st.parse_scone_value("-0.105")[::3] == (-0.105, False)
 
 
 # -- reflex types: sign and delay -------------------------------------------------------------
@@ -215,7 +220,7 @@ def test_conditional_uses_the_delayed_knee():
 
 
 def test_delays_off_is_immediate():
-    c = sg.SconeGaitController(dt=DT, delays=False)
+    c = sg.SconeGaitController(dt=DT, delays=False, **GEO)
     u, _ = run(step_at(3, sens(), sens(F={"soleus": 0.5})), ctrl=c)
     np.testing.assert_allclose(u[3:, idx("soleus")], P("S00111.soleus.KF") * 0.5, rtol=1e-6)
     np.testing.assert_array_equal(u[:3, idx("soleus")], 0.0)
@@ -226,7 +231,7 @@ THR, LL = 0.2, 0.8
 
 
 def upd(state, load, sag, **kw):
-    out = sg.update_leg_states(jnp.asarray(state, jnp.int32), jnp.asarray(load, jnp.float32),
+    out = ss.update_leg_states(jnp.asarray(state, jnp.int32), jnp.asarray(load, jnp.float32),
                                jnp.asarray(sag, jnp.float32), THR, THR, LL, **kw)
     return tuple(int(x) for x in np.asarray(out))
 
@@ -298,9 +303,10 @@ def test_sagittal_position_geometry():
     """x(ankle) - x(pelvis COM) from the chain, gait2d offsets: a flexed hip puts the foot
     ahead, a forward trunk lean at a fixed hip angle puts it behind."""
     s = sens(trunk=0.0, joints=[0.5, 0.0, 0.0, -0.3, 0.0, 0.0])
-    x = np.asarray(sg.sagittal_positions(s, (0.0, -0.396), (0.0, -0.43), (0.0, -0.0661)))
+    x = np.asarray(ss.sagittal_positions(s, (0.0, -0.396), (0.0, -0.43), (0.0, -0.0661)))
     np.testing.assert_allclose(x, [0.826 * np.sin(0.5), 0.826 * np.sin(-0.3)], rtol=1e-5)
-    lean = np.asarray(sg.sagittal_positions(sens(trunk=0.2, joints=[0.0] * 6)))
+    lean = np.asarray(ss.sagittal_positions(sens(trunk=0.2, joints=[0.0] * 6), BODY.knee_in_femur,
+                                            BODY.ankle_in_tibia, BODY.hip_from_com))
     np.testing.assert_allclose(lean, -(0.0661 + 0.396 + 0.43) * np.sin(0.2), rtol=1e-5)
 
 
@@ -310,8 +316,7 @@ def test_any_muscle_set_through_the_map():
     ours = ("ta", "sol", "gas", "vas", "ilio", "glu", "ham")
     mmap = {"tib_ant": "ta", "soleus": "sol", "gastroc": "gas", "vasti": "vas", "iliopsoas": "ilio",
             "glut_max": "glu", "hamstrings": "ham"}
-    c = registry.make("scone_gait", {"muscles": list(ours), "muscle_map": mmap},
-                      registry.BuildContext(dt=DT))
+    c = registry.make("scone_gait", {"muscles": list(ours), "muscle_map": mmap}, dt=DT, body=BODY)
     u, _ = run([sens(muscles=ours, F={"sol": 0.5}, L={"ta": 1.0})] * 6, ctrl=c)
     assert u.shape == (6, 14)
     np.testing.assert_allclose(u[-1, idx("sol", 1, ours)], P("S00111.soleus.KF") * 0.5, rtol=1e-6)
@@ -327,7 +332,7 @@ def test_any_muscle_set_through_the_map():
 ])
 def test_bad_options(opts, match):
     with pytest.raises(ConfigError, match=match):
-        registry.make("scone_gait", opts, registry.BuildContext(dt=DT))
+        registry.make("scone_gait", opts, dt=DT, body=BODY)
 
 
 def test_reads_parameters_by_name():

@@ -25,13 +25,13 @@ def test_init_state_file_is_scone_numbers():
 
 
 def test_init_state_pelvis_height_follows_fixtkstate():
-    from mjxgait.body import sim
+    from mjxgait.body import init_state
     ex = build_experiment(load_config("scone_gait10"))
-    d = sim.init_state_mjdata(ex.gm, ex.sim_cfg)
+    d = init_state.init_state_mjdata(ex.gm, ex.sim_cfg)
     # SCONE's FixTkState (0.1-m steps, bisection to 10 % of 0.2 BW) on our contact; OpenSim
     # 4.6's Hunt-Crossley gives 0.9389765 m with 0.219 BW (the same bisection step)
     assert float(d.qpos[ex.gm.pelvis_qpos[1]]) == pytest.approx(0.9389765, abs=1e-6)
-    assert abs(sim.contact_load(ex.gm, d) - 0.2) <= 0.02
+    assert abs(init_state.contact_load(ex.gm, d) - 0.2) <= 0.02
     assert float(d.qvel[ex.gm.pelvis_qvel[0]]) == 1.0
     m = ex.gm.mj_model
     act = {m.actuator(i).name: d.act[m.actuator_actadr[i]] for i in range(m.nu) if m.actuator_actadr[i] >= 0}

@@ -7,9 +7,10 @@ import typing
 
 import pytest
 
-CORES = ("mjxgait.analysis.score", "mjxgait.spinal.neurons", "mjxgait.analysis.gait",
-         "mjxgait.analysis.gait_costs", "mjxgait.analysis.gait_events", "mjxgait.analysis.gait_measures",
-         "mjxgait.analysis.gait_summary", "mjxgait.analysis.sensitivity", "mjxgait.analysis.smooth_measures")
+CORES = ("mjxgait.analysis.score", "mjxgait.spinal.neurons", "mjxgait.analysis.gait.thesis_cycle",
+         "mjxgait.analysis.gait.costs", "mjxgait.analysis.gait.events", "mjxgait.analysis.gait.measures",
+         "mjxgait.analysis.gait.summary", "mjxgait.analysis.gait.ops", "mjxgait.analysis.sensitivity",
+         "mjxgait.analysis.smooth_measures", "mjxgait.analysis.objectives")
 
 
 def functions_of(mod):

@@ -92,3 +92,21 @@ def test_parameter_file_from_other_versions_warns_in_one_line(tmp_path):
         warnings.simplefilter("always")
         load_params(spec, p)
     assert not [x for x in w if issubclass(x.category, ConfigWarning)]
+
+
+def test_bit_tests_are_tied_to_the_lock(monkeypatch):
+    """The bit-identical tests (test_optimize, test_muscle_rollout) skip through
+    ``conftest.locked``: it compares the installed versions with constraints.txt's pins, not
+    with a version written into a test."""
+    from conftest import locked
+    lock = versions.read_lock(LOCK)
+    names = ("jax", "jaxlib", "mujoco", "numpy")
+    assert all(lock.get(n) for n in names), lock
+    monkeypatch.setattr(versions, "installed_versions", lambda ns=None: {n: lock[n] for n in ns})
+    assert locked(names)
+    monkeypatch.setattr(versions, "installed_versions",
+                        lambda ns=None: {n: lock[n] + ".post1" if n == "jax" else lock[n] for n in ns})
+    assert not locked(names)
+    tests = Path(__file__).parent
+    hard = [p.name for p in tests.glob("test_*.py") if re.search(r"__version__\s*[!=]=\s*['\"]", p.read_text())]
+    assert not hard, f"version pins written into tests (use conftest.locked): {hard}"

@@ -6,7 +6,25 @@ J, similarity in [0, 1]); the thesis's own ``optimval = -100 D + W`` is lower-is
 and is returned as such by :func:`optimval`; the term ``"optimval"`` in :func:`evaluate`
 is its negation ``100 D - W`` so that it, too, is higher-is-better.
 
-Terms of :func:`evaluate` (each (B,)):
+The terms are one dictionary, :data:`TERMS`: name -> :class:`Term` (a function of the
+:class:`Inputs` of one evaluation, returning (B,)), as mujoco_playground keeps its reward
+terms. The weights come from the config, ``objective.weights`` ({term: weight}, e.g.
+``{"xcorr": 1.0, "distance": 0.1, "work": -1e-4}``); ``fitness = sum_k w_k term_k``. A term
+function reads its settings from the objective config section ``x.o`` (``x.o.skip_s``,
+``x.o.n_shifts``, ``x.o.speed_band``, ...; no defaults of its own) and the intermediate
+results that :class:`Inputs` computes once per evaluation (``x.distance``, ``x.xcorr``, ...).
+Adding a term is one function plus one entry::
+
+    def knee_flexion(x: Inputs) -> jax.Array:        # (B,), higher is better
+        return -jnp.mean(x.traj.joint_angle[..., 1], -1)
+
+    TERMS["knee_flexion"] = Term(knee_flexion)     # then objective.weights.knee_flexion = 0.1
+
+or, from a module of its own, one line in :data:`TERMS`: ``"knee_flexion":
+Term("mjxgait.analysis.knee_term:knee_flexion")`` (docs/extending.md).
+
+Terms (each (B,)); every term is computed and reported, weighted or not, except those
+with ``always=False`` (computed only when weighted) and those whose inputs are missing:
 
 ============== ====================================================================
 xcorr          §4.4 similarity in [0, 1] (``mjxgait.analysis.score``) vs the human reference
@@ -15,57 +33,62 @@ speed          distance / whole simulated duration [m/s] (falls lower it)
 work           positive muscle work sum_t sum_m max(0, P) dt while alive [J] (§4.3.2.2)
 optimval       100 D - W  (= -thesis optimval)
 alive          fraction of samples alive [0, 1]
-speed_target   -|speed - target_speed| [m/s] (0 = on target)
-period_target  -|xcorr period - target_period| [s]
+speed_target   -|speed - objective.target_speed| [m/s] (0 = on target)
+period_target  -|xcorr period - the reference's stride time| [s]
 joint_rmse     -RMS error [rad] of the joint angles against the reference cycle laid at the
                xcorr's best period and phase (alive samples after skip_s): the amplitude
-               and offset that the normalised §4.4 criterion ignores (our addition)
+               and offset that the normalised §4.4 criterion ignores (our addition; needs
+               joints among the xcorr signals)
 grf_rmse       -RMS error [BW] of the vertical GRF (heel + toe, both feet) against the
                reference cycle at the same period and phase: penalises a body carried by
                the harness (unloaded feet) and impact spikes (our addition; needs GRF in
                the cross-correlation signals, ``objective.signals = "joints+grf"``)
-foot_load      -|mean total vertical GRF [BW] over alive samples after skip_s - target|:
-               target 0.8 with the default harness (it carries ~20 % of body weight at
-               the standing pose), 1.0 without (``target_foot_load``; our addition)
+foot_load      -|mean total vertical GRF [BW] over alive samples after skip_s -
+               objective.target_foot_load| (0.8 with the default harness, which carries
+               ~20 % of body weight at the standing pose, 1.0 without; our addition)
 speed_band, effort, grf_excess, limit, trunk, cot
-               physiological costs of :mod:`mjxgait.analysis.gait_costs` (after SCONE's gait
-               measures; ``limit`` needs ``joint_range``; ``cot`` = -gross metabolic cost
-               of transport [J/kg/m], Bhargava 2004, :mod:`mjxgait.body.metabolics`)
+               physiological costs of :mod:`mjxgait.analysis.gait.costs` (after SCONE's gait
+               measures; ``limit`` needs ``joint_range``, ``cot`` (= -gross metabolic cost
+               of transport [J/kg/m], Bhargava 2004, :mod:`mjxgait.body.metabolics`) a
+               metabolic record)
+stance, hs_corr
+               event terms of :func:`mjxgait.analysis.gait.costs.event_terms` (chatter-proof
+               events; ``always=False``)
 ============== ====================================================================
 
-Weights are a dict ``{term: weight}``, e.g. ``{"xcorr": 1.0, "distance": 0.1,
-"work": -1e-4}``; ``fitness = sum_k w_k term_k``. A candidate whose fitness is not finite
-(NaN blow-up) gets ``fail_fitness`` so it never poisons the optimiser.
+``terms["fell"]`` (1 where the candidate fell) is reported too. A candidate whose fitness
+is not finite (NaN blow-up) gets ``fail_fitness`` so it never poisons the optimiser.
 """
 from __future__ import annotations
 
+import dataclasses
+import functools
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
 import jax
 import jax.numpy as jnp
-import numpy as np
+from jax.typing import ArrayLike
 
-from mjxgait.analysis import gait
-from mjxgait.analysis import gait_costs
 from mjxgait.analysis import score
-from mjxgait.analysis.reference import periodic_interp
-from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
+from mjxgait.analysis.gait import costs as gait_costs
+from mjxgait.analysis.gait.measures import reference_curves
+from mjxgait.analysis.gait.ops import distance_before_fall, masked_mean
+from mjxgait.analysis.reference import Reference, periodic_interp
+from mjxgait.core.resolve import resolve
+from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES, Trajectory
 
-TERMS = ("xcorr", "distance", "speed", "work", "optimval", "alive", "speed_target", "period_target",
-         "joint_rmse", "grf_rmse", "foot_load", *gait_costs.COST_TERMS,
-         *gait_costs.EVENT_TERMS)
 GRF_NAMES = ("grf.vertical_r", "grf.vertical_l")
-TARGET_FOOT_LOAD = 0.8   # [BW] mean over a gait cycle with the default harness pre-stretch
-DEFAULT_XCORR_SIGNALS: tuple[str, ...] = (*JOINT_NAMES, *(f"emg.{m}" for m in MUSCLE_NAMES))
-DEFAULT_PERIODS = tuple(np.linspace(0.8, 2.0, 25).round(4))  # Pachi & Li: 0.8..2 s (§4.3.2.2)
 
 
-def _dt(traj, dt):
+def _dt(traj: Trajectory, dt: float | None) -> float:
     if dt is not None:
         return float(dt)
     t = traj.t if traj.t.ndim == 1 else traj.t[0]
     return float(t[1] - t[0])
 
 
-def trajectory_signals(traj, names, emg_source: str = "activation") -> jnp.ndarray:
+def trajectory_signals(traj: Trajectory, names: Sequence[str], emg_source: str = "activation") -> jax.Array:
     """Stack named signals of a batched Trajectory -> (B, S, T). Names: JOINT_NAMES
     ("hip_r", ...) [rad]; "emg.<muscle>" -> ``traj.activation`` (or ``excitation``);
     "grf.vertical_r"/"_l" -> heel + toe [BW]; "trunk" -> trunk_angle [rad]."""
@@ -78,7 +101,7 @@ def trajectory_signals(traj, names, emg_source: str = "activation") -> jnp.ndarr
             out.append(traj.joint_angle[..., JOINT_NAMES.index(n)])
         elif n.startswith("emg.") and n[4:] in MUSCLE_NAMES:
             out.append(emg[..., MUSCLE_NAMES.index(n[4:])])
-        elif n in ("grf.vertical_r", "grf.vertical_l"):
+        elif n in GRF_NAMES:
             s = 0 if n.endswith("_r") else 1
             out.append(traj.grf_heel[..., s] + traj.grf_toe[..., s])
         elif n == "trunk":
@@ -88,41 +111,39 @@ def trajectory_signals(traj, names, emg_source: str = "activation") -> jnp.ndarr
     return jnp.stack(out, axis=-2)
 
 
-def distance_walked(traj) -> jnp.ndarray:
+def distance_walked(traj: Trajectory) -> jax.Array:
     """(B,) pelvis x from the first to the last alive sample [m] (§4.3.2.1)."""
-    return gait.distance_before_fall(traj.pelvis_pos[..., 0], traj.alive)[0]
+    return distance_before_fall(traj.pelvis_pos[..., 0], traj.alive)[0]
 
 
-def mean_speed(traj, dt: float | None = None) -> jnp.ndarray:
+def mean_speed(traj: Trajectory, dt: float | None = None) -> jax.Array:
     """(B,) distance walked / whole duration T dt [m/s]."""
     return distance_walked(traj) / (traj.alive.shape[-1] * _dt(traj, dt))
 
 
-def positive_work(traj, dt: float | None = None) -> jnp.ndarray:
+def positive_work(traj: Trajectory, dt: float | None = None) -> jax.Array:
     """(B,) W = sum_t sum_m max(0, P_m(t)) dt over alive samples [J] (§4.3.2.2)."""
     p = jnp.where(jnp.isfinite(traj.muscle_power), traj.muscle_power, 0.0)
     pos = jnp.sum(jnp.maximum(p, 0.0), -1) * traj.alive
     return jnp.sum(pos, -1) * _dt(traj, dt)
 
 
-def optimval(traj, dt: float | None = None) -> jnp.ndarray:
+def optimval(traj: Trajectory, dt: float | None = None) -> jax.Array:
     """(B,) the thesis's optimval = -100 D + W (LOWER is better, §4.3.2.2)."""
     return -100.0 * distance_walked(traj) + positive_work(traj, dt)
 
 
-def xcorr_terms(traj, reference=None, *, signals=DEFAULT_XCORR_SIGNALS, periods=DEFAULT_PERIODS,
-                n_shifts: int = 50, skip_s: float = 2.0, weights=None, emg_source="activation",
-                dt: float | None = None, smooth_temperature: float | None = None,
-                chunk_size: int = 256):
-    """§4.4 criterion of a Trajectory against ``reference`` (default: the shipped one,
-    restricted to ``signals``) -> XcorrResult (hard max) or the smooth tuple when
-    ``smooth_temperature`` is given. Time of sample 0 is taken from the Trajectory
-    convention (t = dt), alive samples only."""
-    from mjxgait.analysis.reference import Reference, load_default_reference
+def xcorr_terms(traj: Trajectory, reference: Reference | ArrayLike, *, signals: Sequence[str],
+                periods: Sequence[float], n_shifts: int, skip_s: float, dt: float | None = None,
+                weights: ArrayLike | None = None, emg_source: str = "activation",
+                smooth_temperature: float | None = None, chunk_size: int = 256) -> tuple:
+    """§4.4 criterion of a Trajectory against ``reference`` (a Reference, restricted here to
+    ``signals``, or its (S, n_ref) mean curves) -> XcorrResult (hard max) or the smooth
+    tuple when ``smooth_temperature`` is given. ``periods`` (P,) [s], ``n_shifts`` and
+    ``skip_s`` [s] are the config's (``objective``). Time of sample 0 is taken from the
+    Trajectory convention (t = dt), alive samples only."""
     dt = _dt(traj, dt)
-    if reference is None:
-        reference = load_default_reference(list(signals))
-    elif isinstance(reference, Reference):
+    if isinstance(reference, Reference):
         reference = reference.select(list(signals))
     sig = trajectory_signals(traj, signals, emg_source)
     kw = dict(skip_s=skip_s, weights=weights, alive=traj.alive, t_start=dt, chunk_size=chunk_size)
@@ -132,11 +153,11 @@ def xcorr_terms(traj, reference=None, *, signals=DEFAULT_XCORR_SIGNALS, periods=
     return score.xcorr_full(sig, reference, dt, jnp.asarray(periods), n_shifts, **kw)
 
 
-def pattern_rmse(traj, reference, names, period, phase, *, dt: float, skip_s: float = 0.0):
+def pattern_rmse(traj: Trajectory, reference: Reference | ArrayLike, names: Sequence[str], period: ArrayLike,
+                 phase: ArrayLike, *, dt: float, skip_s: float = 0.0) -> jax.Array:
     """(B,) RMS difference [signal units] between the named signals and the reference cycle
     placed at each candidate's ``period`` (B,) [s] and ``phase`` (B,) [s] (the xcorr
     convention: reference phase 0 at t = phase), over alive samples with t >= skip_s."""
-    from mjxgait.analysis.reference import Reference
     ref = reference.select(list(names)).mean if isinstance(reference, Reference) else reference
     ref = jnp.asarray(ref, jnp.float32)
     sig = trajectory_signals(traj, names)                                   # (B, S, T)
@@ -149,79 +170,152 @@ def pattern_rmse(traj, reference, names, period, phase, *, dt: float, skip_s: fl
     return jnp.sqrt(jnp.sum(err2 * m, -1) / jnp.maximum(jnp.sum(m, -1), 1.0))
 
 
-def foot_load(traj, skip_s: float = 0.0, dt: float | None = None) -> jnp.ndarray:
+def foot_load(traj: Trajectory, skip_s: float, dt: float | None = None) -> jax.Array:
     """(B,) mean total vertical GRF (heel + toe, both feet) [BW] over alive samples with
     t >= skip_s (0 when no such sample)."""
     dt = _dt(traj, dt)
     g = jnp.sum(traj.grf_heel + traj.grf_toe, -1)                           # (B, T)
-    return gait_costs.masked_mean(g, gait_costs.sample_mask(traj, skip_s, dt))
+    return masked_mean(g, gait_costs.sample_mask(traj, skip_s, dt))
 
 
-def reference_targets(reference=None) -> tuple[float, float]:
-    """(speed [m/s], stride time [s]) of the human reference: those of ``reference`` when it
-    is a :class:`~mjxgait.analysis.reference.Reference` with finite values, else of the
-    shipped default (Falisse 2019 subject 1: 1.3175 m/s, 1.0464 s)."""
-    from mjxgait.analysis.reference import Reference, load_default_reference
-    r = reference if isinstance(reference, Reference) else None
-    if r is None or not (np.isfinite(r.speed_m_s) and np.isfinite(r.stride_time_s)):
-        r = load_default_reference()
-    return float(r.speed_m_s), float(r.stride_time_s)
+# ------------------------------------------------------------------------ the term table
+@dataclasses.dataclass(frozen=True, eq=False)
+class Inputs:
+    """What the term functions read. traj: batched Trajectory (B, T, ...); o: the objective
+    config section (``weights``, ``skip_s``, ``n_shifts``, ``target_speed``,
+    ``target_foot_load``, ``speed_band``, ``grf_threshold``, ``trunk_target``); dt [s];
+    reference: the human :class:`~mjxgait.analysis.reference.Reference`; signals, periods
+    (P,) [s]: the xcorr signals and period grid; skip_s [s]: scored window start (o.skip_s
+    unless overridden); smooth_temperature: smooth xcorr (None: hard max); joint_range
+    (6, 2) [rad] or None; body_mass [kg]. The properties are computed once, when a term
+    first asks."""
+
+    traj: Trajectory
+    o: Any
+    dt: float
+    reference: Reference
+    signals: tuple[str, ...]
+    periods: tuple[float, ...]
+    skip_s: float
+    smooth_temperature: float | None
+    joint_range: ArrayLike | None
+    body_mass: float
+
+    @functools.cached_property
+    def distance(self) -> jax.Array:
+        return distance_walked(self.traj)
+
+    @functools.cached_property
+    def speed(self) -> jax.Array:
+        return self.distance / (self.traj.alive.shape[-1] * self.dt)
+
+    @functools.cached_property
+    def work(self) -> jax.Array:
+        return positive_work(self.traj, self.dt)
+
+    @functools.cached_property
+    def mask(self) -> jax.Array:
+        return gait_costs.sample_mask(self.traj, self.skip_s, self.dt)
+
+    @functools.cached_property
+    def xcorr(self) -> tuple:
+        """(similarity, period, phase, ...) of :func:`xcorr_terms`."""
+        return xcorr_terms(self.traj, self.reference, signals=self.signals, periods=self.periods,
+                           n_shifts=self.o.n_shifts, skip_s=self.skip_s, dt=self.dt,
+                           smooth_temperature=self.smooth_temperature)
+
+    @functools.cached_property
+    def events(self) -> dict[str, jax.Array]:
+        return gait_costs.event_terms(self.traj, reference_curves(self.reference), skip_s=self.skip_s,
+                                      dt=self.dt)
+
+    def rmse(self, group: tuple[str, ...]) -> jax.Array | None:
+        """-:func:`pattern_rmse` of the xcorr signals in ``group`` (None if there are none)."""
+        names = [n for n in self.signals if n in group]
+        if not names:
+            return None
+        return -pattern_rmse(self.traj, self.reference, names, self.xcorr[1], self.xcorr[2],
+                             dt=self.dt, skip_s=self.skip_s)
 
 
-def evaluate(traj, weights: dict, *, reference=None, target_speed: float | None = None,
-             target_period: float | None = None, fail_fitness: float = -1e6, dt: float | None = None,
-             xcorr_kw: dict | None = None, target_foot_load: float = TARGET_FOOT_LOAD,
-             cost_kw: dict | None = None):
+class Term(NamedTuple):
+    """fn: Inputs -> (B,) (higher is better) or None where its inputs are missing, or its
+    location ``"package.module:function"`` (imported on first use,
+    :func:`mjxgait.core.resolve.resolve`); always: computed and reported at weight 0 too
+    (False for costly terms: only when weighted)."""
+
+    fn: Callable[[Inputs], jax.Array | None] | str
+    always: bool = True
+
+
+def _period_target(x: Inputs) -> jax.Array:
+    return -jnp.abs(x.xcorr[1] - float(x.reference.stride_time_s))
+
+
+def _cost_of_transport(x: Inputs) -> jax.Array | None:
+    if getattr(x.traj, "metabolic_energy", None) is None:
+        return None
+    return gait_costs.cost_of_transport(x.traj, x.skip_s, x.dt, x.body_mass)
+
+
+def _limit(x: Inputs) -> jax.Array | None:
+    return None if x.joint_range is None else gait_costs.limit_engagement(x.traj, x.mask, x.joint_range)
+
+
+#: name -> Term; ``objective.weights`` may name any of these (module docstring)
+TERMS: dict[str, Term] = {
+    "xcorr": Term(lambda x: x.xcorr[0]),
+    "distance": Term(lambda x: x.distance),
+    "speed": Term(lambda x: x.speed),
+    "work": Term(lambda x: x.work),
+    "optimval": Term(lambda x: 100.0 * x.distance - x.work),
+    "alive": Term(lambda x: jnp.mean(x.traj.alive.astype(jnp.float32), -1)),
+    "speed_target": Term(lambda x: -jnp.abs(x.speed - x.o.target_speed)),
+    "period_target": Term(_period_target),
+    "joint_rmse": Term(lambda x: x.rmse(JOINT_NAMES)),
+    "grf_rmse": Term(lambda x: x.rmse(GRF_NAMES)),
+    "foot_load": Term(lambda x: -jnp.abs(foot_load(x.traj, x.skip_s, x.dt) - x.o.target_foot_load)),
+    "speed_band": Term(lambda x: gait_costs.speed_band(x.speed, *(float(v) for v in x.o.speed_band))),
+    "effort": Term(lambda x: gait_costs.effort(x.traj, x.mask)),
+    "grf_excess": Term(lambda x: gait_costs.grf_excess(x.traj, x.mask, x.o.grf_threshold)),
+    "trunk": Term(lambda x: gait_costs.trunk_rms(x.traj, x.mask, x.o.trunk_target)),
+    "cot": Term(_cost_of_transport),
+    "limit": Term(_limit),
+    "stance": Term(lambda x: x.events["stance"], always=False),
+    "hs_corr": Term(lambda x: x.events["hs_corr"], always=False),
+}
+
+
+def evaluate(traj: Trajectory, o: Any, *, dt: float, reference: Reference, signals: Sequence[str],
+             periods: Sequence[float], body_mass: float, joint_range: ArrayLike | None = None,
+             skip_s: float | None = None, smooth_temperature: float | None = None,
+             fail_fitness: float = -1e6) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Weighted composite fitness (higher = better) and every term separately.
 
-    Returns ``(fitness (B,), terms)`` where ``terms`` maps each computed term name (see
-    module table; all cheap terms always, xcorr terms when weighted or a reference given)
-    to a (B,) array; ``terms["fell"]`` is also included. Defaults of the targets are the
-    reference's speed and stride time (:func:`reference_targets`; ``None`` = those). ``cost_kw``: keyword arguments of
-    :func:`mjxgait.analysis.gait_costs.cost_terms` (``joint_range`` enables ``limit``).
+    ``o``: the objective config section (weights and settings, :class:`Inputs`); ``skip_s``
+    overrides ``o.skip_s`` (partial trajectories of :mod:`mjxgait.search.fidelity`); the
+    other arguments as in :class:`Inputs`. Returns ``(fitness (B,), terms)`` where ``terms``
+    maps each computed term name (module docstring) to a (B,) array, plus ``"fell"``.
     """
+    weights = {k: float(v) for k, v in o.weights.items()}
     unknown = set(weights) - set(TERMS)
     if unknown:
         raise ValueError(f"unknown objective terms {sorted(unknown)}; known: {list(TERMS)}")
-    dt = _dt(traj, dt)
-    if target_speed is None or target_period is None:
-        ref_speed, ref_period = reference_targets(reference)
-        target_speed = ref_speed if target_speed is None else target_speed
-        target_period = ref_period if target_period is None else target_period
-    d = distance_walked(traj)
-    w = positive_work(traj, dt)
-    sp = d / (traj.alive.shape[-1] * dt)
-    terms = {"distance": d, "speed": sp, "work": w, "optimval": 100.0 * d - w,
-             "alive": jnp.mean(traj.alive.astype(jnp.float32), -1),
-             "fell": (~jnp.all(traj.alive, -1)).astype(jnp.float32),
-             "speed_target": -jnp.abs(sp - target_speed)}
-    skip = float((xcorr_kw or {}).get("skip_s", 2.0))
-    terms["foot_load"] = -jnp.abs(foot_load(traj, skip, dt) - target_foot_load)
-    ckw = dict(cost_kw or {})
-    ref_curves = ckw.pop("ref_curves", None)
-    terms.update(gait_costs.cost_terms(traj, speed=sp, skip_s=skip, dt=dt, **ckw))
-    if any(weights.get(k, 0) for k in gait_costs.EVENT_TERMS):
-        if ref_curves is None:
-            from mjxgait.analysis.gait_measures import reference_curves
-            from mjxgait.analysis.reference import load_default_reference
-            ref_curves = reference_curves(load_default_reference())
-        terms.update(gait_costs.event_terms(traj, ref_curves, skip_s=skip, dt=dt))
-    xw = ("xcorr", "period_target", "joint_rmse", "grf_rmse")
-    if any(weights.get(k, 0) for k in xw) or reference is not None:
-        xkw = dict(xcorr_kw or {})
-        xr = xcorr_terms(traj, reference, dt=dt, **xkw)
-        terms["xcorr"], terms["period_target"] = xr[0], -jnp.abs(xr[1] - target_period)
-        sig_names = xkw.get("signals", DEFAULT_XCORR_SIGNALS)
-        from mjxgait.analysis.reference import load_default_reference
-        for term, group in (("joint_rmse", JOINT_NAMES), ("grf_rmse", GRF_NAMES)):
-            names = [n for n in sig_names if n in group]
-            if names:
-                ref = reference if reference is not None else load_default_reference(names)
-                terms[term] = -pattern_rmse(traj, ref, names, xr[1], xr[2], dt=dt, skip_s=skip)
-    missing = [k for k, v in weights.items() if float(v) != 0.0 and k not in terms]
+    x = Inputs(traj, o, _dt(traj, dt), reference, tuple(signals), tuple(float(p) for p in periods),
+               float(o.skip_s if skip_s is None else skip_s), smooth_temperature, joint_range,
+               float(body_mass))
+    terms = {}
+    for name, term in TERMS.items():
+        if term.always or weights.get(name, 0.0):
+            v = resolve(term.fn)(x)
+            if v is not None:
+                terms[name] = v
+    terms["fell"] = (~jnp.all(traj.alive, -1)).astype(jnp.float32)
+    missing = [k for k, v in weights.items() if v != 0.0 and k not in terms]
     if missing:
-        raise ValueError(f"objective terms {missing} need their signals in the cross-correlation "
-                         f"(joint_rmse: joints; grf_rmse: objective.signals with 'grf')")
-    fit = sum(float(v) * terms[k] for k, v in weights.items() if float(v) != 0.0)
-    fit = jnp.zeros_like(d) + fit
+        raise ValueError(f"objective terms {missing} lack their inputs (joint_rmse: joints and "
+                         f"grf_rmse: 'grf' in objective.signals; limit: the joint range; cot: "
+                         f"a metabolic record)")
+    fit = sum(v * terms[k] for k, v in weights.items() if v != 0.0)
+    fit = jnp.zeros_like(x.distance) + fit
     return jnp.where(jnp.isfinite(fit), fit, fail_fitness), terms

@@ -214,10 +214,10 @@ def from_rollout(ex, res) -> dict:
     """SCONE's objective of one candidate's rollout ``res`` (no batch axis, as
     :func:`mjxgait.output.report.evaluate_one` returns it) of experiment ``ex`` whose
     ``sim.record_body`` is on (``sim.scone_measure`` set): the start state at t = 0 from
-    :func:`mjxgait.body.sim.init_state_mjdata`, then the record samples up to the fall."""
+    :func:`mjxgait.body.init_state.init_state_mjdata`, then the record samples up to the fall."""
     import mujoco
 
-    from mjxgait.body import sim
+    from mjxgait.body.init_state import init_state_mjdata
     gm, scfg = ex.gm, ex.sim_cfg
     kind = ex.cfg.sim.scone_measure
     pick = np.asarray
@@ -225,7 +225,7 @@ def from_rollout(ex, res) -> dict:
     t = np.asarray(tr.t)
     alive = np.asarray(tr.alive).astype(bool)
     n = len(t) if alive.all() else int(np.argmin(alive)) + 1     # up to the sample of the fall
-    d0 = sim.init_state_mjdata(gm, scfg)
+    d0 = init_state_mjdata(gm, scfg)
     toes = [mujoco.mj_name2id(gm.mj_model, mujoco.mjtObj.mjOBJ_BODY, b) for b in ("toes_r", "toes_l")]
     ja0 = d0.qpos[gm.joint_qpos]
     jv0 = d0.qvel[gm.joint_qvel]

@@ -1,6 +1,6 @@
 """Differentiable gait measures for sensitivity maps (mjxgait issue 16, item 3).
 
-The reported gait measures of :mod:`mjxgait.analysis.gait_measures` are built on events
+The reported gait measures of :mod:`mjxgait.analysis.gait.measures` are built on events
 (hysteresis thresholds, heel-strike sample indices): they are jittable, but piecewise
 constant in the parameters, so their first-order derivative is 0 almost everywhere (a
 stride period is an integer number of 10-ms samples). The measures here are smooth
@@ -8,7 +8,7 @@ surrogates of the same quantities, computed on a batched
 :class:`~mjxgait.core.types.Trajectory` (batch B leading, T samples every ``dt`` s, sample
 i at t = (i + 1) dt). They are what ``python -m mjxgait.sensitivity`` differentiates, with
 forward mode (``jax.jvp``) or zeroth-order ES alike. Window: the alive samples with
-t >= ``skip_s`` (:func:`mjxgait.analysis.gait_costs.sample_mask`), except the two
+t >= ``skip_s`` (:func:`mjxgait.analysis.gait.costs.sample_mask`), except the two
 frequencies, which use every sample after ``skip_s`` (a fallen candidate's frozen signal
 lowers its frequency).
 
@@ -54,11 +54,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax.typing import ArrayLike
 
-from mjxgait.analysis import gait_costs, objectives
+from mjxgait.analysis import objectives
+from mjxgait.analysis.gait import costs as gait_costs
+from mjxgait.analysis.gait.ops import masked_mean
 from mjxgait.analysis.reference import Reference
 from mjxgait.core.types import JOINT_NAMES, Trajectory
 
-LOAD_ON_BW = 0.05          # [BW] loaded threshold (the on-threshold of gait_events' hysteresis)
+LOAD_ON_BW = 0.05          # [BW] loaded threshold (the on-threshold of gait.events' hysteresis)
 LOAD_WIDTH_BW = 0.01       # [BW] width of the soft loaded indicator
 XCORR_TEMPERATURE = 0.02   # softmax temperature of the smooth xcorr (as the sweep's refinement)
 
@@ -129,14 +131,14 @@ def smooth_measures(traj: Trajectory, aux: Mapping[str, jax.Array], reference: R
         raise ValueError(f"unknown measures {unknown}; known: {list(MEASURES)}")
     m = gait_costs.sample_mask(traj, skip_s, dt)                              # (B, T)
     out = {}
-    out["speed_m_s"] = gait_costs.masked_mean(traj.pelvis_vel[..., 0], m)
+    out["speed_m_s"] = masked_mean(traj.pelvis_vel[..., 0], m)
     f_stride = phase_frequency(traj.joint_angle[..., JOINT_NAMES.index("hip_r")], dt, skip_s)
     out["cadence_steps_min"] = 120.0 * f_stride
     out["stride_length_m"] = out["speed_m_s"] / jnp.maximum(f_stride, 1e-3)
     F = traj.grf_heel + traj.grf_toe                                          # (B, T, 2)
     loaded = jax.nn.sigmoid((F - LOAD_ON_BW) / LOAD_WIDTH_BW)
-    out["stance_fraction"] = gait_costs.masked_mean(jnp.mean(loaded, -1), m)
-    out["foot_load_bw"] = gait_costs.masked_mean(jnp.sum(F, -1), m)
+    out["stance_fraction"] = masked_mean(jnp.mean(loaded, -1), m)
+    out["foot_load_bw"] = masked_mean(jnp.sum(F, -1), m)
     if any(n.startswith("rms_") or n == "xcorr" for n in names):
         sim, period, phase, _ = objectives.xcorr_terms(
             traj, reference, signals=tuple(signals), periods=tuple(float(p) for p in periods),

@@ -2,21 +2,37 @@
 
 * :func:`bench_c` -- open loop: ``mujoco.rollout`` of the whole duration with the open-loop
   controller's excitation precomputed (no controller cost: a generous baseline).
-* :func:`bench_c_closed_loop` -- the same closed-loop controller as the MJX rollout: per
-  control tick, ``mujoco.rollout`` (nthread = host cores, a batch of states) advances every
-  candidate by ``control_dt / timestep`` physics steps, then the config's JAX controller
-  (jitted, vmapped, on the CPU backend) computes the next excitations from the sensors
-  read from the C results (:func:`c_sensors`), and this repeats.
+* :func:`bench_c_closed_loop` -- the same closed-loop system as the MJX rollout: a
+  ``mujoco.batch.Batch`` (one ``mjSTATE_INTEGRATION`` row per candidate, threads over the
+  candidates) advances every candidate by ``control_dt / timestep`` physics steps per
+  control tick, then the config's JAX controller (jitted, vmapped, on the CPU backend)
+  computes the next excitations, and this repeats.
 
-The C model for the closed loop is the config's model plus readout-only sensors
-(``actuatorpos``/``actuatorvel``/``actuatorfrc`` of the 18 muscles, ``subtreecom`` of the
-pelvis), added through ``MjSpec``: sensors do not feed back into the dynamics, and
-``mujoco.rollout`` returns per candidate only ``state`` (post-step qpos/qvel/act) and
-``sensordata`` (computed in the step's ``mj_forward``, i.e. before its integration --
-the same one-step lag as the MJX readouts after ``mjx.step``, see :mod:`mjxgait.body.model`).
-The harness wrench (when enabled) is computed from the tick's start state and held for the
-tick (``control_spec`` with ``XFRC_APPLIED``); MJX recomputes it every physics step.
-Fall freezing is not replicated (throughput peer: every candidate runs to the end).
+One sensor readout: the C results are moved into an ``mjx.Data`` (the fields that
+:func:`mjxgait.body.model.sensors` and :func:`~mjxgait.body.harness.apply_harness` read,
+found by tracing them, :func:`readout_fields`) and those package functions compute the
+sensors and the harness wrench; nothing is re-implemented here, so ``harness.follow`` =
+"com", "pelvis" and "feet" all work. As with ``mjx.step`` (and ``mj_step``), the derived
+fields after a step (lengths, forces, touch sensors, COM, foot positions) belong to the
+state before its last substep and qpos/qvel/act to the state after it; the harness wrench
+is recomputed before every physics step, as in the MJX rollout.
+
+The 0.10-rad closed-loop gap at 50 ms of the earlier peer had two causes (measured on the
+bench default, muscle8 + harness, 2 candidates, CPU). (1) Hidden state: ``mujoco.rollout``
+restarts every call from ``mjSTATE_FULLPHYSICS``, which lacks the solver warm start
+(``qacc_warmstart``); restarting each 5-ms tick from a stale one moves C's own joint angles
+by 0.007 rad after one tick and up to 0.03 rad within 50 ms (open loop, C against C).
+``Batch`` keeps the warm start in its ``mjSTATE_INTEGRATION`` rows. With it the peer
+follows the MJX rollout to 4e-7 rad for the first 20 ms. (2) The solver: gait2d runs one
+Newton iteration with 4 line-search steps (``opt.iterations = 1``, ``ls_iterations = 4``).
+That unconverged contact solve is not the same in MJX (f32, its own line search) and in C
+(f64), so the touch forces differ. The controller's thresholds then amplify the
+difference: 0.0075 / 0.08 / 0.13 rad at 30 / 40 / 50 ms. With a converged solver
+(``sim.iterations = sim.ls_iterations = 30``) the closed loop agrees to 3.6e-7 rad over
+50 ms, so the readout and the loop are exact and the rest is the solver.
+tests/test_bench_c.py asserts both. Fall freezing is not replicated
+(throughput peer: every candidate runs to the end); compliant muscles and pushes are not
+supported (ValueError).
 """
 from __future__ import annotations
 
@@ -26,7 +42,7 @@ import time
 
 import numpy as np
 
-from mjxgait.core.types import MUSCLE_NAMES, Sensors
+
 
 
 def bench_c(ex, batch: int, nthread: int) -> dict:
@@ -68,154 +84,151 @@ def bench_c(ex, batch: int, nthread: int) -> dict:
             "finite": bool(np.all(np.isfinite(state)))}
 
 
-class CReadout:
-    """The C model with readout sensors and the slices of ``state``/``sensordata`` that
-    :func:`c_sensors` needs (built once per GaitModel)."""
-
-    def __init__(self, gm):
-        import mujoco
-        spec = mujoco.MjSpec.from_file(str(gm.path))
-        S, O = mujoco.mjtSensor, mujoco.mjtObj
-        for kind, typ in (("len", S.mjSENS_ACTUATORPOS), ("vel", S.mjSENS_ACTUATORVEL),
-                          ("frc", S.mjSENS_ACTUATORFRC)):
-            for name in MUSCLE_NAMES:
-                spec.add_sensor(name=f"_bench_{kind}_{name}", type=typ, objtype=O.mjOBJ_ACTUATOR,
-                                objname=name)
-        spec.add_sensor(name="_bench_subtreecom", type=S.mjSENS_SUBTREECOM, objtype=O.mjOBJ_BODY,
-                        objname="pelvis")
-        m = spec.compile()
-        src = gm.mj_model
-        for f in ("timestep", "iterations", "ls_iterations", "integrator", "disableflags",
-                  "enableflags", "cone", "solver", "tolerance", "ls_tolerance", "noslip_iterations"):
-            setattr(m.opt, f, getattr(src.opt, f))
-        if m.nsensordata <= src.nsensordata or not np.allclose(m.actuator_lengthrange, src.actuator_lengthrange):
-            raise ValueError("readout model differs from the config's model")
-        self.m, self.gm = m, gm
-        adr = lambda n: int(m.sensor_adr[mujoco.mj_name2id(m, O.mjOBJ_SENSOR, n)])   # noqa: E731
-        self.len = np.array([adr(f"_bench_len_{n}") for n in MUSCLE_NAMES])
-        self.vel = np.array([adr(f"_bench_vel_{n}") for n in MUSCLE_NAMES])
-        self.frc = np.array([adr(f"_bench_frc_{n}") for n in MUSCLE_NAMES])
-        self.com = adr("_bench_subtreecom") + np.arange(3)
-        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        # FULLPHYSICS = time, qpos, qvel, act, warmstart, ... (mj_stateSize order)
-        self.qpos = 1 + np.arange(m.nq)
-        self.qvel = 1 + m.nq + np.arange(m.nv)
-        self.act = 1 + m.nq + m.nv + np.arange(m.na)
-
-
-def c_sensors(rd: CReadout, state: np.ndarray, sensordata: np.ndarray) -> Sensors:
-    """:func:`mjxgait.body.model.sensors` on MuJoCo C results (numpy, any leading batch shape):
-    ``state`` (..., FULLPHYSICS) after a step, ``sensordata`` (..., nsensordata) of that
-    step. float32 leaves, units as :class:`~mjxgait.core.types.Sensors`."""
-    gm = rd.gm
-    q, v, sd = state[..., rd.qpos], state[..., rd.qvel], sensordata
-    pq, pv = gm.pelvis_qpos, gm.pelvis_qvel
-    f32 = lambda x: np.asarray(x, np.float32)     # noqa: E731
-    return Sensors(
-        muscle_length=f32((sd[..., rd.len] - gm.lslack) / gm.lopt),
-        muscle_velocity=f32(sd[..., rd.vel] / gm.lopt),
-        muscle_force=f32(np.maximum(-sd[..., rd.frc], 0.0) / gm.fmax),
-        grf_heel=f32(sd[..., gm.heel_touch_adr] / gm.body_weight),
-        grf_toe=f32(sd[..., gm.toe_touch_adr] / gm.body_weight),
-        trunk_angle=f32(-q[..., pq[2]]), trunk_angvel=f32(-v[..., pv[2]]),
-        joint_angle=f32(q[..., gm.joint_qpos]), joint_vel=f32(v[..., gm.joint_qvel]),
-        pelvis_pos=f32(q[..., pq[:2]]), pelvis_vel=f32(v[..., pv[:2]]))
-
-
-class _HarnessInput:
-    """The fields of a data object that :func:`mjxgait.body.model.harness_wrench` reads."""
-
-    def __init__(self, q, v, com, nbody, pelvis):
-        import jax.numpy as jnp
-        self.qpos, self.qvel, self.geom_xpos = q, v, None
-        self.subtree_com = jnp.zeros((nbody, 3), com.dtype).at[pelvis].set(com)
-
-
 @functools.lru_cache(maxsize=8)
-def _readout(gm) -> CReadout:
-    return CReadout(gm)
+def _template(gm):
+    """``mjx.Data`` of the config's model (C zeros, put once): the non-read leaves."""
+    import mujoco
+    from mujoco import mjx
+    return mjx.put_data(gm.mj_model, mujoco.MjData(gm.mj_model), impl="jax")
 
 
-@functools.lru_cache(maxsize=8)
-def _jitted(ex, nbody: int):
-    """(init, step, wrench) of the experiment's controller and harness, jitted and vmapped
-    (cached per experiment so repeated runs never recompile)."""
-    import jax
-
+def _readout_fn(gm, harness):
+    """``d -> (Sensors, (6,) harness wrench on the pelvis [N, N m])`` of one candidate:
+    :func:`mjxgait.body.model.sensors` and :func:`~mjxgait.body.harness.apply_harness`."""
     from mjxgait.body import model as mdl
+    from mjxgait.body.harness import apply_harness
+
+    def readout(d):
+        w = apply_harness(gm, harness, d).xfrc_applied[gm.pelvis_body]
+        return mdl.sensors(gm, d), w
+    return readout
+
+
+def _leaf_names(d) -> list[str]:
+    """Names of the leaves of an ``mjx.Data`` (``qpos``, ``_impl.actuator_velocity``, ...)."""
+    import jax
+    paths, _ = jax.tree_util.tree_flatten_with_path(d)
+    return [".".join(str(getattr(k, "name", k)) for k in p) for p, _ in paths]
+
+
+@functools.lru_cache(maxsize=8)
+def readout_fields(gm, harness) -> tuple[str, ...]:
+    """The ``mjx.Data`` leaves that the readout reads (traced: a leaf is read when the
+    readout's jaxpr uses it), as leaf names; each must be an MjData field of the same
+    name and size, else ValueError (a readout MuJoCo C cannot feed)."""
+    import jax
+    from mujoco import batch as mjbatch
+    d = _template(gm)
+    leaves, tree = jax.tree_util.tree_flatten(d)
+    fn = _readout_fn(gm, harness)
+    jx = jax.make_jaxpr(lambda *ls: fn(jax.tree_util.tree_unflatten(tree, ls)))(*leaves).jaxpr
+    used = {id(v) for e in jx.eqns for v in e.invars} | {id(v) for v in jx.outvars}
+    out = []
+    for name, var, leaf in zip(_leaf_names(d), jx.invars, leaves):
+        if id(var) not in used:
+            continue
+        field = name.split(".")[-1]
+        if field not in mjbatch.DATA_FIELDS:
+            raise ValueError(f"the readout reads mjx.Data.{name}, which MuJoCo C does not provide")
+        out.append(name)
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=8)
+def _jitted(ex):
+    """(init, step, readout) of the experiment's controller and readout, jitted and vmapped
+    (cached per experiment so repeated runs never recompile). ``readout(*fields)`` takes
+    the (B, ...) arrays of :func:`readout_fields` in that order."""
+    import jax
+    import jax.numpy as jnp
+
     gm, ctrl, h = ex.gm, ex.ctrl, ex.sim_cfg.harness
+    d0 = _template(gm)
+    names = readout_fields(gm, h)
+    leaves0, tree = jax.tree_util.tree_flatten(d0)
+    index = {n: i for i, n in enumerate(_leaf_names(d0))}
+    fn = _readout_fn(gm, h)
+
+    def one(*fields):
+        leaves = list(leaves0)
+        for n, x in zip(names, fields):
+            i = index[n]
+            leaves[i] = jnp.reshape(x, leaves0[i].shape).astype(leaves0[i].dtype)
+        return fn(jax.tree_util.tree_unflatten(tree, leaves))
+
     init = jax.jit(jax.vmap(ctrl.init))
     step = jax.jit(jax.vmap(lambda p, c, s, t: ctrl.step(p, c, s, t)[:2], in_axes=(0, 0, 0, None)))
-    wrench = jax.jit(jax.vmap(lambda q, v, com: mdl.harness_wrench(
-        gm, h, _HarnessInput(q, v, com, nbody, gm.pelvis_body))))
-    return init, step, wrench
+    return init, step, jax.jit(jax.vmap(one))
+
+
+def bind_readout(ex, sim):
+    """``() -> (Sensors, (B, 6) harness wrench)`` of the ``mujoco.batch.Batch`` ``sim``'s
+    current fields through the package's readout (binds them now, so call this before the
+    batch's next call: a field bound between calls is zero until then)."""
+    fields = [sim.bind(n.split(".")[-1]) for n in readout_fields(ex.gm, ex.sim_cfg.harness)]
+    fn = _jitted(ex)[2]
+    return lambda: fn(*[np.asarray(f) for f in fields])
 
 
 def closed_loop_c(ex, P, nthread: int | None = None, duration: float | None = None) -> dict:
     """Closed-loop rollout of full parameter vectors ``P`` (B, n_all) with MuJoCo C physics
-    and the JAX controller on the CPU backend. Returns the per-tick joint angles
-    (n_ticks, B, 6) and pelvis positions (n_ticks, B, 2) after each tick, the final state, and
-    the wall time split into physics (C) and controller (JAX) parts."""
+    (``mujoco.batch``) and the JAX controller and readout on the CPU backend. Returns the
+    per-tick joint angles (n_ticks, B, 6) [rad] and pelvis positions (n_ticks, B, 2) [m]
+    after each tick, the final ``mjSTATE_INTEGRATION`` rows (B, nstate), and the wall
+    time split into physics (C) and controller + readout (JAX) parts [s]."""
     import jax
     import jax.numpy as jnp
     import mujoco
-    from mujoco import rollout
+    from mujoco import batch as mjbatch
+    from mujoco import mjx
 
     from mjxgait.body.sim import initial_data
     gm, cfg = ex.gm, ex.sim_cfg
-    rd = _readout(gm)
-    m = rd.m
+    if len(gm.compliant) or cfg.push:
+        raise ValueError("the C peer supports rigid-tendon muscles without pushes only")
+    m = gm.mj_model
     nthread = nthread or os.cpu_count() or 1
     _, _, n_sub = cfg.counts(gm.timestep)
     n_ticks = int(round((duration or cfg.duration_s) / cfg.control_dt))
     cpu = jax.devices("cpu")[0]
     B = P.shape[0]
-    d = mujoco.MjData(m)
-    d0 = initial_data(gm, cfg)                     # the MJX start state (pose, speed)
-    d.qpos[:] = np.asarray(d0.qpos, np.float64)
-    d.qvel[:] = np.asarray(d0.qvel, np.float64)
-    d.act[:] = np.asarray(d0.act, np.float64)
-    mujoco.mj_forward(m, d)
-    s0 = np.zeros(mujoco.mj_stateSize(m, rd.spec))
-    mujoco.mj_getState(m, d, s0, rd.spec)
-    state = np.tile(s0, (B, 1))
-    sens = c_sensors(rd, state, np.tile(d.sensordata, (B, 1)))
-    cspec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED
-    ids, pel = gm.muscle_actuator_ids, gm.pelvis_body
-    harness = cfg.harness
-    init, step, wrench = _jitted(ex, m.nbody)
+    d = mjx.get_data(m, initial_data(gm, cfg))     # the MJX start state (pose, speed, warm start)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    s0 = np.zeros(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, s0, spec)
+    sim = mjbatch.Batch(m, nsim=B, nthread=nthread)
+    sim.state[:] = s0
+    read = bind_readout(ex, sim)
+    sim.forward()                                  # derived fields of the start state
+    ctrl, xfrc = sim.bind("ctrl"), sim.bind("xfrc_applied")
+    ids, pel, harness = gm.muscle_actuator_ids, gm.pelvis_body, cfg.harness.enabled
+    init, step, _ = _jitted(ex)
+    per_call = 1 if harness else n_sub             # harness: wrench before every physics step
     with jax.default_device(cpu):
         Pc = jax.device_put(jnp.asarray(P, jnp.float32), cpu)
         cs = init(Pc)
-        u_ctl = np.zeros((B, n_sub, m.nu + 6 * m.nbody))
-        u_ctl[:, :, :m.nu] = np.asarray(d.ctrl)
-        com = np.tile(d.subtree_com[pel], (B, 1))
+        sens, w = read()
         joints, pelvis = [], []
         t_phys = t_ctrl = 0.0
-        datas = [mujoco.MjData(m) for _ in range(nthread)]
-        with rollout.Rollout(nthread=nthread) as r:
-            for k in range(n_ticks):
-                t0 = time.perf_counter()
-                cs, u = step(Pc, cs, sens, jnp.float32(k * cfg.control_dt))
-                u = np.asarray(u)
-                if harness.enabled:
-                    w = np.asarray(wrench(state[:, rd.qpos], state[:, rd.qvel], com))
+        for k in range(n_ticks):
+            t0 = time.perf_counter()
+            cs, u = step(Pc, cs, sens, jnp.float32(k * cfg.control_dt))
+            u = np.asarray(u)
+            ok = np.all(np.isfinite(u), axis=1, keepdims=True)   # as the MJX tick: all or none
+            ctrl[:, ids] = np.clip(np.where(ok, u, 0.0), 0.0, 1.0)
+            for j in range(0, n_sub, per_call):
                 t1 = time.perf_counter()
-                u = np.clip(np.where(np.isfinite(u), u, 0.0), 0.0, 1.0)
-                u_ctl[:, :, ids] = u[:, None, :]
-                if harness.enabled:
-                    u_ctl[:, :, m.nu + 6 * pel: m.nu + 6 * pel + 6] = w[:, None, :]
-                st, sd = r.rollout(m, datas, state, u_ctl, control_spec=cspec, nstep=n_sub)
-                state, sdl = st[:, -1], sd[:, -1]
-                sens = c_sensors(rd, state, sdl)
-                com = sdl[:, rd.com]
+                if harness:
+                    xfrc[:, pel] = np.asarray(w)
+                sim.step(nstep=per_call)
                 t2 = time.perf_counter()
-                t_ctrl += t1 - t0
+                sens, w = read()
                 t_phys += t2 - t1
-                joints.append(sens.joint_angle)
-                pelvis.append(sens.pelvis_pos)
-    return {"joint_angle": np.stack(joints), "pelvis_pos": np.stack(pelvis), "state": state,
-            "physics_wall_s": t_phys, "controller_wall_s": t_ctrl, "n_ticks": n_ticks,
+            t_ctrl += time.perf_counter() - t0
+            joints.append(np.asarray(sens.joint_angle))
+            pelvis.append(np.asarray(sens.pelvis_pos))
+    return {"joint_angle": np.stack(joints), "pelvis_pos": np.stack(pelvis), "state": sim.state.copy(),
+            "physics_wall_s": t_phys, "controller_wall_s": t_ctrl - t_phys, "n_ticks": n_ticks,
             "n_sub": n_sub, "threads": nthread, "duration_s": n_ticks * cfg.control_dt}
 
 

@@ -97,6 +97,7 @@ def bench_parts(ex, batch: int, reps: int = 2) -> list[dict]:
     from mujoco import mjx
 
     from mjxgait.body import model as mdl
+    from mjxgait.body.harness import apply_harness
     from mjxgait.body.sim import initial_data
     gm, cfg, ctrl = ex.gm, ex.sim_cfg, ex.ctrl
     n_rec, n_ticks, n_sub = cfg.counts(gm.timestep)
@@ -109,7 +110,7 @@ def bench_parts(ex, batch: int, reps: int = 2) -> list[dict]:
     def physics_only(p, harness):
         d = d0.replace(ctrl=d0.ctrl.at[ctrl_idx].set(0.1 + 0.0 * p[0]))
         def body(_, d):
-            d = mdl.apply_harness(gm, cfg.harness, d) if harness else d
+            d = apply_harness(gm, cfg.harness, d) if harness else d
             return mjx.step(m, d)
         d = jax.lax.fori_loop(0, n_steps, body, d)
         return jnp.sum(d.qpos)
@@ -120,7 +121,7 @@ def bench_parts(ex, batch: int, reps: int = 2) -> list[dict]:
             d, s, cs = c
             cs, u, _ = ctrl.step(p, cs, s, k * cfg.control_dt)
             d = d.replace(ctrl=d.ctrl.at[ctrl_idx].set(jnp.clip(u, 0.0, 1.0)))
-            d = jax.lax.fori_loop(0, n_sub, lambda _, d: mjx.step(m, mdl.apply_harness(gm, cfg.harness, d)), d)
+            d = jax.lax.fori_loop(0, n_sub, lambda _, d: mjx.step(m, apply_harness(gm, cfg.harness, d)), d)
             return (d, mdl.sensors(gm, d), cs), None
         (d, _, _), _ = jax.lax.scan(tick, (d0, mdl.sensors(gm, d0), cs), jnp.arange(n_rec * n_ticks))
         return jnp.sum(d.qpos)

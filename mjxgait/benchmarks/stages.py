@@ -163,8 +163,8 @@ def warm_states(ex, batch: int, warmup_s: float, controller: bool = True):
     import jax
     import jax.numpy as jnp
 
-    from mjxgait.body import model as mdl
     from mjxgait.body import sim
+    from mjxgait.body.harness import apply_harness
     from mjxgait.benchmarks.common import thetas
     cfg = ex.sim_cfg
     n_rec = max(1, int(round(warmup_s / cfg.record_dt)))
@@ -179,15 +179,15 @@ def warm_states(ex, batch: int, warmup_s: float, controller: bool = True):
         def phys(u):
             d = d00.replace(ctrl=d00.ctrl.at[ids].set(u))
             d = jax.lax.fori_loop(0, n, lambda _, d: mjx.step(ex.gm.mjx_model,
-                                                               mdl.apply_harness(ex.gm, cfg.harness, d)), d)
-            return mdl.apply_harness(ex.gm, cfg.harness, d)
+                                                               apply_harness(ex.gm, cfg.harness, d)), d)
+            return apply_harness(ex.gm, cfg.harness, d)
 
         return jax.block_until_ready(jax.jit(jax.vmap(phys))(jnp.linspace(0.05, 0.15, batch)))
 
     def one(p):
         c = sim.rollout_start(ex.gm, ex.ctrl, cfg, p)
         c, _ = sim.rollout_advance(ex.gm, ex.ctrl, cfg, p, c, n_rec)
-        return mdl.apply_harness(ex.gm, cfg.harness, c.d)
+        return apply_harness(ex.gm, cfg.harness, c.d)
 
     return jax.block_until_ready(jax.jit(jax.vmap(one))(P))
 

@@ -1,13 +1,14 @@
 """Time to a human-like gait (issue 26 part 2): how long CMA-ES needs, from the published
 Geyer & Herr 2010 gains, to a gait that passes the core acceptance bands.
 
-``python scripts/gpu/time_to_gait.py [CONFIG] --methods mf,cma --seeds 0,1,2 --population N
+``python scripts/research/gpu/time_to_gait.py [CONFIG] --methods mf,cma --seeds 0,1,2 --population N
 [--check-every G] [--bands 15] [--run-wall-s S | --total-wall-s S] [--set k=v ...] --json
 OUT.json [--md OUT.md]`` (the script sets up the process as the command-line mains do, then
-calls :func:`main` here).
+calls :func:`main` here). The pure part (band counts, summary, table) is
+:mod:`mjxgait.benchmarks.time_to_gait_summary`.
 
 Each run (method x seed) is the sweep's search (:func:`mjxgait.search.driver.run_cmaes` on
-the config's ``robust_score``, as ``python -m mjxgait.sweep``) started from the controller
+the config's ``search_fitness``, as ``python -m mjxgait.sweep``) started from the controller
 defaults (``optimizer.init = "defaults"``: for ``human_walk`` the published gains, not a
 shipped gait). ``mf`` keeps the config's multi-fidelity stages (``optimizer.fidelity``),
 ``cma`` is plain CMA-ES on the full rollout (stages off). Every ``--check-every``
@@ -15,7 +16,7 @@ generations (and at the last one) a callback re-simulates the *generation's* bes
 (highest search fitness of that generation) for the config's full duration as ``python -m
 mjxgait.simulate`` does (:func:`mjxgait.output.report.evaluate_one`), by default on the CPU
 backend (``--check-device cpu``: the CPU re-simulation even on a GPU host), and counts the
-core bands it passes: :data:`~mjxgait.analysis.gait_summary.CORE_BANDS` (19) + ``no_fall``
+core bands it passes: :data:`~mjxgait.analysis.gait.summary.CORE_BANDS` (19) + ``no_fall``
 = 20. A run reaches the gait at the first checked generation whose best passes
 ``--bands`` of them; it stops there (unless ``--no-stop``) or when its budget is spent.
 
@@ -39,7 +40,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import signal
@@ -49,102 +49,10 @@ from pathlib import Path
 
 import numpy as np
 
-#: the 20 bands of issue 26 (the first gait acceptance): 19 measures + no fall
-N_CORE = 20
+from mjxgait.benchmarks.time_to_gait_summary import (N_CORE, clean_json, core_band_names, count_core_bands, finite,
+                                                     markdown, summarise, time_to_k)
+
 METHODS = ("mf", "cma")
-
-
-# -- pure helpers (tested without a rollout) -------------------------------------------------
-def core_band_names() -> tuple[str, ...]:
-    from mjxgait.analysis.gait_summary import CORE_BANDS
-    return (*CORE_BANDS, "no_fall")
-
-
-def count_core_bands(acceptance: dict, names=None) -> dict:
-    """``acceptance`` (:func:`mjxgait.analysis.gait_summary.acceptance` output) -> {"n": bands
-    of ``names`` (default the 20 core bands) that pass, "passed": [...], "failed": [...]}; a
-    band missing from the dict fails."""
-    names = core_band_names() if names is None else tuple(names)
-    passed = [k for k in names if isinstance(acceptance.get(k), dict) and acceptance[k].get("pass")]
-    return {"n": len(passed), "passed": passed, "failed": [k for k in names if k not in passed]}
-
-
-def time_to_k(checks: list[dict], kmax: int = N_CORE) -> dict[str, dict | None]:
-    """{str(k): {"generation", "wall_s"} of the first check with ``bands >= k``, or None} for
-    k = 0 .. kmax; checks in order, each with ``generation``, ``wall_s`` and ``bands``."""
-    out: dict[str, dict | None] = {}
-    for k in range(kmax + 1):
-        hit = next((c for c in checks if c.get("bands") is not None and c["bands"] >= k), None)
-        out[str(k)] = None if hit is None else {"generation": hit["generation"], "wall_s": hit["wall_s"]}
-    return out
-
-
-def _median(xs):
-    xs = [x for x in xs if x is not None]
-    return float(np.median(xs)) if xs else None
-
-
-def summarise(runs: list[dict], need: int) -> dict:
-    """Per method: runs, runs reaching ``need`` bands, their wall times and generations to it
-    (median), the best band count of every run; ``common_k`` (the highest k that every
-    finished run reached) and the median wall time to it per method; ``mf_speedup`` (plain
-    / multi-fidelity median wall time to the gait, only when every run of both reached it)
-    and ``mf_speedup_common_k``."""
-    ok = [r for r in runs if "error" not in r]
-    out: dict = {"bands_needed": need, "methods": {}}
-    for m in sorted({r["method"] for r in ok}):
-        rs = [r for r in ok if r["method"] == m]
-        hit = [r for r in rs if r.get("reached")]
-        out["methods"][m] = {
-            "runs": len(rs), "reached": len(hit), "seeds": [r["seed"] for r in rs],
-            "wall_s_to_gait": [r.get("wall_s_to_gait") for r in rs],
-            "generations_to_gait": [r.get("generation_to_gait") for r in rs],
-            "wall_s_to_gait_median": _median([r["wall_s_to_gait"] for r in hit]) if len(hit) == len(rs) else None,
-            "generations_to_gait_median": _median([r["generation_to_gait"] for r in hit]) if len(hit) == len(rs) else None,
-            "best_bands": [r.get("best_bands") for r in rs],
-            "wall_s_run": [r.get("wall_s") for r in rs],
-            "generation_s_median": _median([r.get("generation_s_median") for r in rs]),
-        }
-    best = [r.get("best_bands") for r in ok]
-    common = min(best) if best and all(b is not None for b in best) else None
-    out["common_k"] = common
-    ms = out["methods"]
-    if common is not None:
-        for m, d in ms.items():
-            d["wall_s_to_common_k_median"] = _median(
-                [(r.get("time_to_k", {}).get(str(common)) or {}).get("wall_s") for r in ok if r["method"] == m])
-    a, b = ms.get("mf"), ms.get("cma")
-    out["mf_speedup"] = (b["wall_s_to_gait_median"] / a["wall_s_to_gait_median"]
-                         if a and b and a["wall_s_to_gait_median"] and b["wall_s_to_gait_median"] else None)
-    out["mf_speedup_common_k"] = (b["wall_s_to_common_k_median"] / a["wall_s_to_common_k_median"]
-                                  if a and b and common is not None and a.get("wall_s_to_common_k_median")
-                                  and b.get("wall_s_to_common_k_median") else None)
-    return out
-
-
-def markdown(result: dict) -> str:
-    """A table of the runs (one row each) and the summary line, for docs/performance.md."""
-    info, s = result.get("info", {}), result.get("summary", {})
-    need = s.get("bands_needed", info.get("bands_needed"))
-    lines = [f"time to >= {need} of {N_CORE} core bands, {info.get('config')} from the controller defaults, "
-             f"population {info.get('population')}, device {info.get('device_kind')} ({info.get('platform')}), "
-             f"check every {info.get('check_every')} generations on {info.get('check_device')}", "",
-             "| method | seed | reached | generations to gait | wall s to gait | best bands | generations run | "
-             "wall s run | first generation s | later generation s (median) | sim s / generation | stop |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    f = lambda x, nd=1: "–" if x is None else (f"{x:.{nd}f}" if isinstance(x, float) else str(x))  # noqa: E731
-    for r in result.get("runs", []):
-        if "error" in r:
-            lines.append(f"| {r['method']} | {r['seed']} | *failed: {r['error'][:60]}* | | | | | | | | | |")
-            continue
-        lines.append(f"| {r['method']} | {r['seed']} | {'yes' if r.get('reached') else 'no'} | "
-                     f"{f(r.get('generation_to_gait'))} | {f(r.get('wall_s_to_gait'))} | {f(r.get('best_bands'))} | "
-                     f"{f(r.get('generations'))} | {f(r.get('wall_s'))} | {f(r.get('first_generation_s'))} | "
-                     f"{f(r.get('generation_s_median'), 2)} | {f(r.get('sim_s_per_generation'), 0)} | "
-                     f"{r.get('stop_reason')} |")
-    lines += ["", f"common k (every run reached it): {s.get('common_k')}; multi-fidelity speed-up to the gait: "
-              f"{f(s.get('mf_speedup'), 2)}; at common k: {f(s.get('mf_speedup_common_k'), 2)}"]
-    return "\n".join(lines) + "\n"
 
 
 # -- the measurement --------------------------------------------------------------------------
@@ -175,7 +83,7 @@ class Checker:
         return {"bands": c["n"], "passed": c["passed"], "failed": c["failed"],
                 "fell": bool(m.fell), "fall_time_s": round(float(m.fall_time_s), 3),
                 "distance_m": round(float(m.distance_m), 4), "speed_m_s": round(float(m.distance_m) / dur, 4),
-                "fitness": _finite(ev["fitness"]), "check_s": time.perf_counter() - t0}
+                "fitness": finite(ev["fitness"]), "check_s": time.perf_counter() - t0}
 
 
 class _Deferred:
@@ -191,26 +99,6 @@ class _Deferred:
         r = c(theta)
         r["check_s"] = time.perf_counter() - t0
         return r
-
-
-def _finite(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def _clean(x):
-    """JSON-ready copy: numpy scalars to Python, NaN / inf to None."""
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(float(x)) else None
-    return x
 
 
 def _interrupt(signum, frame):
@@ -244,7 +132,7 @@ def _make_callback(checker, run: dict, every: int, need: int, budget_s, stop_on_
             run["generations"] = g
             run["wall_s"] = wall
             run["sim_s_total"] = run.get("sim_s_total", 0.0) + float(info.row[isim])
-            run["best_fitness"] = _finite(info.stats.best_fitness)
+            run["best_fitness"] = finite(info.stats.best_fitness)
             gens = np.diff([0.0] + self.walls)
             run["first_generation_s"] = float(gens[0])
             run["generation_s_median"] = float(np.median(gens[1:])) if len(gens) > 1 else None
@@ -278,11 +166,9 @@ def _make_callback(checker, run: dict, every: int, need: int, budget_s, stop_on_
 def run_one(config, overrides, method: str, seed: int, population: int, generations: int,
             checker, every: int, need: int, budget_s, stop_on_pass: bool, write, log, run: dict) -> dict:
     """One search (``run`` is filled in place, so a cut-off run keeps what it had)."""
-    import jax.numpy as jnp
-
     from mjxgait.scenario.config import load_config
     from mjxgait.scenario.experiment import build_experiment
-    from mjxgait.search.cmaes import CMAConfig
+    from mjxgait.scenario.runs import cma_config
     from mjxgait.search.driver import run_cmaes
     from mjxgait.search.fidelity import active_stages
     ov = list(overrides) + ['optimizer.init="defaults"', f"seed={seed}", f"optimizer.population={population}"]
@@ -294,21 +180,13 @@ def run_one(config, overrides, method: str, seed: int, population: int, generati
     stages, keep = active_stages(o.fidelity.stages_s, o.fidelity.keep, cfg.duration_s)
     if method == "mf" and not stages:
         log(f"[time_to_gait] warning: {config} has no multi-fidelity stage below {cfg.duration_s} s; mf = cma")
-    cma = CMAConfig(population=o.population, generations=generations, sigma_init=o.sigma_init, bounds=o.bounds,
-                    strategy=o.strategy, restarts=o.restarts, seed=cfg.seed, chunk=cfg.sim.chunk or None,
-                    devices=o.devices, max_wall_s=None)
+    cma = cma_config(cfg, generations=generations, max_wall_s=None)
     run.update(population=o.population, stages_s=list(stages), keep=list(keep), duration_s=cfg.duration_s,
                n_free=ex.spec.n_free, budget_s=budget_s, reached=False, generation_to_gait=None,
                wall_s_to_gait=None, best_bands=None, checks=[], generations=0)
 
-    def fitness_terms(theta):              # as python -m mjxgait.sweep
-        fit, terms = ex.robust_score(theta)
-        if "sim_s" not in terms:
-            terms["sim_s"] = jnp.full(fit.shape, cfg.duration_s * len(ex.start_offsets()), jnp.float32)
-        return fit, terms.pop("failed") > 0, terms
-
     cb = _make_callback(checker, run, every, need, budget_s, stop_on_pass, write, log)
-    res = run_cmaes(fitness_terms, ex.spec, cma, progress=False, callbacks=[cb])
+    res = run_cmaes(ex.search_fitness, ex.spec, cma, progress=False, callbacks=[cb])     # as python -m mjxgait.sweep
     run["stop_reason"] = "gait" if run["reached"] and stop_on_pass else res.stop_reason
     if run["stop_reason"] == "callback":
         run["stop_reason"] = "budget"
@@ -318,7 +196,7 @@ def run_one(config, overrides, method: str, seed: int, population: int, generati
 
 
 def _main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python scripts/gpu/time_to_gait.py",
+    ap = argparse.ArgumentParser(prog="python scripts/research/gpu/time_to_gait.py",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("config", nargs="?", default="human_walk", help="config name or TOML path (default human_walk)")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -373,7 +251,7 @@ def _main(argv=None) -> int:
         result["summary"] = summarise(result["runs"], args.bands)
         args.json.parent.mkdir(parents=True, exist_ok=True)
         tmp = args.json.with_suffix(".tmp")
-        tmp.write_text(json.dumps(_clean(result), indent=1, allow_nan=False))
+        tmp.write_text(json.dumps(clean_json(result), indent=1, allow_nan=False))
         tmp.replace(args.json)
         if args.md:
             args.md.write_text(markdown(result))
@@ -441,5 +319,5 @@ def _main(argv=None) -> int:
 
 def main(argv=None) -> int:
     """The measurement (module docstring); the caller has set up the process (jax not yet
-    imported: ``mjxgait.cli.common.setup_jax_env``), as scripts/gpu/time_to_gait.py does."""
+    imported: ``mjxgait.cli.common.setup_jax_env``), as scripts/research/gpu/time_to_gait.py does."""
     return _main(argv)

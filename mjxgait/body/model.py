@@ -1,10 +1,10 @@
-"""The MJX musculoskeletal model (thesis ch. 3): loading, sensor readout, muscle power and
-the supportive harness.
+"""The MJX musculoskeletal model (thesis ch. 3): loading, sensor readout and muscle power
+(the supportive harness: :mod:`mjxgait.body.harness`; fibre state: :mod:`mjxgait.body.fibers`).
 
 ``load_model("gait2d")`` reads ``models/gait2d.xml`` (built by ``scripts/build_gait2d.py``
 from SCONE H0918) into a :class:`GaitModel`, which holds the MuJoCo C model, its MJX copy
-and the index arrays every other module uses. :func:`sensors`, :func:`muscle_power` and
-:func:`apply_harness` are pure JAX functions of one ``mjx.Data`` (vmap for a batch).
+and the index arrays every other module uses. :func:`sensors` and :func:`muscle_power` are
+pure JAX functions of one ``mjx.Data`` (vmap for a batch).
 
 Timing note: after ``mjx.step`` the derived fields of ``data`` (actuator length/velocity/
 force, touch sensors, body poses) belong to the state *before* the step's integration,
@@ -124,6 +124,11 @@ class GaitModel:
         return segment_lengths(self.mj_model)
 
     @property
+    def facts(self) -> "BodyFacts":
+        """:class:`BodyFacts` of this model (what a controller takes from it)."""
+        return facts_of(self.mj_model)
+
+    @property
     def harness_anchor_height(self) -> float:
         """Default harness rail height [m]: standing pelvis height + 0.7 m rest length +
         0.03 m pre-stretch (150 N, about 20 % of body weight at the standing pose)."""
@@ -163,20 +168,36 @@ def segment_lengths(mj_model) -> tuple[float, float]:
 
 @dataclass(frozen=True)
 class BodyFacts:
-    """Facts of a model file that controllers and analyses use as defaults before any model
-    is loaded: body_weight [N], thigh and shank length [m] (see :func:`body_facts`)."""
+    """Facts of a model that controllers and analyses take from it (whoever builds a
+    controller passes them, :func:`mjxgait.spinal.registry.make`): body_weight [N]; thigh and
+    shank length [m] (:func:`segment_lengths`); knee_in_femur, ankle_in_tibia: (forward, up)
+    [m] offsets of the bodies tibia_r in femur_r and calcn_r (the ankle) in tibia_r;
+    hip_from_com: (forward, up) [m] of femur_r in the pelvis minus the pelvis COM
+    (:attr:`GaitModel.pelvis_ipos`, float32). See :func:`facts_of`."""
 
     body_weight: float
     thigh: float
     shank: float
+    knee_in_femur: tuple[float, float]
+    ankle_in_tibia: tuple[float, float]
+    hip_from_com: tuple[float, float]
+
+
+def facts_of(mj_model) -> BodyFacts:
+    """:class:`BodyFacts` of a MuJoCo model (:attr:`GaitModel.facts` of a loaded one)."""
+    femur, tibia, calcn, pelvis = _ids(mj_model, mujoco.mjtObj.mjOBJ_BODY, ("femur_r", "tibia_r", "calcn_r", "pelvis"))
+    pos = np.asarray(mj_model.body_pos, float)
+    com = np.asarray(mj_model.body_ipos[pelvis].astype(np.float32), float)   # as GaitModel.pelvis_ipos
+    xz = lambda v: (float(v[0]), float(v[2]))                                   # noqa: E731
+    return BodyFacts(body_weight(mj_model), *segment_lengths(mj_model), xz(pos[tibia]), xz(pos[calcn]),
+                     xz(pos[femur] - com))
 
 
 @functools.lru_cache(maxsize=8)
-def body_facts(name_or_path: str | Path = "gait2d") -> BodyFacts:
+def body_facts(name_or_path: str | Path) -> BodyFacts:
     """:class:`BodyFacts` of ``models/<name>.xml`` (MuJoCo C model only, no MJX copy; cached).
     gait2d (H0918): 731.15 N (74.53 kg), thigh 0.396 m, shank 0.43 m."""
-    m = mujoco.MjModel.from_xml_path(str(_resolve(name_or_path)))
-    return BodyFacts(body_weight(m), *segment_lengths(m))
+    return facts_of(mujoco.MjModel.from_xml_path(str(_resolve(name_or_path))))
 
 
 def _ids(m, objtype, names) -> np.ndarray:
@@ -304,8 +325,9 @@ def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = 
 
 
 # --- readouts -----------------------------------------------------------------------------
-def _actuator_velocity(data) -> jax.Array:
-    """mjx 3.17 keeps actuator_velocity in ``data._impl`` (direct access is deprecated)."""
+def actuator_velocity(data) -> jax.Array:
+    """(nu,) actuator velocities of ``data`` (mjx 3.17 keeps them in ``data._impl``; direct
+    access is deprecated)."""
     impl = getattr(data, "_impl", None)
     return impl.actuator_velocity if impl is not None and hasattr(impl, "actuator_velocity") \
         else data.actuator_velocity
@@ -322,7 +344,7 @@ def sensors(gm: GaitModel, data: mjx.Data, fiber: msl.MuscleOut | None = None) -
     lopt = jnp.asarray(gm.lopt)
     pq, pv = gm.pelvis_qpos, gm.pelvis_qvel
     length = (data.actuator_length[a] - gm.lslack) / lopt
-    velocity = _actuator_velocity(data)[a] / lopt
+    velocity = actuator_velocity(data)[a] / lopt
     if fiber is not None and len(gm.compliant):
         c = gm.compliant
         length = length.at[c].set(fiber.fiber_length)
@@ -346,138 +368,4 @@ def muscle_power(gm: GaitModel, data: mjx.Data) -> jax.Array:
     """(18,) mechanical power of each muscle-tendon unit [W] = tension * shortening speed
     (MuJoCo: actuator_force <= 0 is the pull, actuator_velocity > 0 lengthening, so
     P = actuator_force * actuator_velocity; > 0 while doing positive work)."""
-    return data.actuator_force[gm.muscle_force_ids] * _actuator_velocity(data)[gm.muscle_actuator_ids]
-
-
-def compliant_mtu(gm: GaitModel, data: mjx.Data) -> tuple[jax.Array, jax.Array]:
-    """(k,) MTU length [m] and lengthening velocity [m/s] of the compliant muscles at the
-    state ``mjx.step`` will integrate from: after a step, ``ten_length`` belongs to the
-    previous positions, so the length is advanced by ``dt * ten_J @ qvel`` (first order)."""
-    t = gm.compliant_tendon_ids
-    v = data._impl.ten_J[t] @ data.qvel
-    return data.ten_length[t] + gm.timestep * v, v
-
-
-def _rigid_passive(gm: GaitModel, lmn):
-    """MuJoCo's muscle passive force (``mju_muscleBias``) [N] at normalised length ``lmn``:
-    half-quadratic from 1 to b = (1 + lmax)/2, linear beyond, fpmax * F at b."""
-    prm = gm.mj_model.actuator_gainprm[gm.muscle_actuator_ids]
-    force, lmax, fpmax = prm[:, 2], prm[:, 5], prm[:, 7]
-    b = 0.5 * (1.0 + lmax)
-    x = (lmn - 1.0) / (b - 1.0)
-    quad = 0.5 * jnp.clip(x, 0.0, 1.0) ** 2
-    return force * fpmax * jnp.where(lmn <= b, quad, 0.5 + (lmn - b) / (b - 1.0))
-
-
-def fiber_state(gm: GaitModel, data: mjx.Data, fiber: msl.MuscleOut | None = None) -> msl.MuscleOut:
-    """:class:`~mjxgait.body.muscle.MuscleOut` of all 18 muscles (MUSCLE_NAMES order), the
-    input of the energy models: rigid muscles from MuJoCo (fibre = MTU minus slack tendon,
-    passive part from MuJoCo's curve, active = tension - passive, ``fl`` not computed:
-    NaN), compliant ones from their own state ``fiber``."""
-    a = gm.muscle_actuator_ids
-    lmn = (data.actuator_length[a] - gm.lslack) / gm.lopt
-    tension = jnp.maximum(-data.actuator_force[gm.muscle_force_ids], 0.0)
-    passive = _rigid_passive(gm, lmn)
-    out = msl.MuscleOut(tendon_force=tension, fiber_length=lmn, fiber_velocity=_actuator_velocity(data)[a],
-                        active_force=jnp.maximum(tension - passive, 0.0), passive_force=passive,
-                        fl=jnp.full_like(lmn, jnp.nan))
-    if fiber is not None and len(gm.compliant):
-        out = msl.MuscleOut(*(x.at[gm.compliant].set(y) for x, y in zip(out, fiber)))
-    return out
-
-
-# --- supportive harness (thesis §3.1.0.2 Eq. 3.2, §3.3.2.1) ---------------------------
-@dataclass(frozen=True)
-class HarnessConfig:
-    """Elastic harness from a rail at ``anchor_height`` to an attachment point on the trunk.
-
-    enabled: switch; k: stiffness [N/m] (5 kN/m, Eq. 3.2); rest_length: L0 [m] (0.7 m);
-    anchor_height: absolute rail height [m]; <= 0 -> standing attachment height + L0 +
-    0.03 m (gait2d: 2.176 m with the shoulder attachment, 1.676 m with the pelvis one;
-    GAIT2DE used about 1.7 m at the pelvis). The default carries about 25 % of the body
-    weight at the stand pose; damping: viscous coefficient on the elastic's
-    stretch rate [N s/m], <= 0 -> 400 (about 0.3 of critical for the whole body on k);
-    follow: anchor x follows "com" (whole-body centre of mass, thesis §3.3.2.1), "pelvis"
-    (the attachment point: a purely vertical pull) or "feet" (mean x of the four foot
-    spheres, GAIT2DE §3.1.0.2; can run away once the feet leave the floor);
-    attach_height: attachment point [m] above the pelvis origin along the trunk axis
-    (torso welded to the pelvis, so the wrench still goes on the pelvis body). Default
-    0.5 = shoulders, as in the thesis' OpenSim model (§3.3.2.1, Fig. 3.6), which hangs the
-    body below the attachment so the trunk cannot tip over; 0 = pelvis (GAIT2DE), where a
-    relaxed trunk falls backwards around the pelvis. The default anchor height follows it
-    (standing attachment height + L0 + 0.03 m). window_s: () = always, or (t0, t1) [s]: the
-    harness pulls only while t0 <= t < t1 (e.g. only while a freezing of gait holds).
-    """
-
-    enabled: bool = True
-    k: float = 5000.0
-    rest_length: float = 0.7
-    anchor_height: float = 0.0
-    damping: float = 0.0
-    follow: str = "com"
-    attach_height: float = 0.5
-    window_s: tuple = ()
-
-    def __post_init__(self):
-        if len(self.window_s) not in (0, 2) or (self.window_s and not self.window_s[0] < self.window_s[1]):
-            raise ValueError(f"harness.window_s must be [] or [t0, t1] with t0 < t1, got {list(self.window_s)}")
-        if self.follow not in ("com", "feet", "pelvis"):
-            raise ValueError(f"harness.follow must be 'com', 'feet' or 'pelvis', got {self.follow!r}")
-        if self.k < 0 or self.rest_length <= 0:
-            raise ValueError("harness.k must be >= 0 and harness.rest_length > 0")
-
-
-DEFAULT_HARNESS_DAMPING = 400.0
-
-
-def harness_force(gm: GaitModel, cfg: HarnessConfig, data: mjx.Data) -> jax.Array:
-    """(3,) world force on the attachment point [N]: tension only when stretched (Eq. 3.2
-    without the sign convention), k (d - L0) + c d', clipped at >= 0, along
-    attachment -> anchor. The anchor slides with the body, so only the pelvis' vertical
-    velocity enters d' (no horizontal drag). Eq. 3.2's "-F_p/2" (half the previous
-    frame's force, GAIT2DE's dissipation) is replaced by this viscous term (stateless)."""
-    pq, pv = gm.pelvis_qpos, gm.pelvis_qvel
-    tilt, h = data.qpos[pq[2]], cfg.attach_height
-    # attachment point: trunk axis in world = (-sin t, 0, cos t) for hinge axis (0,-1,0)
-    px = data.qpos[pq[0]] - h * jnp.sin(tilt)
-    pz = data.qpos[pq[1]] + h * jnp.cos(tilt)
-    vz = data.qvel[pv[1]] - h * jnp.sin(tilt) * data.qvel[pv[2]]
-    H = cfg.anchor_height if cfg.anchor_height > 0 else gm.harness_anchor_height + h
-    c = cfg.damping if cfg.damping > 0 else DEFAULT_HARNESS_DAMPING
-    if cfg.follow == "feet":
-        ax = jnp.mean(data.geom_xpos[gm.foot_geoms, 0])
-    elif cfg.follow == "com":
-        ax = data.subtree_com[gm.pelvis_body, 0]
-    else:
-        ax = px
-    dx, dz = ax - px, H - pz                    # attachment -> anchor
-    dist = jnp.sqrt(dx * dx + dz * dz + 1e-12)
-    ddot = -dz * vz / dist                      # d/dt |A - P| with A moving horizontally
-    tension = jnp.where(dist > cfg.rest_length,
-                        jnp.maximum(cfg.k * (dist - cfg.rest_length) + c * ddot, 0.0), 0.0)
-    return jnp.stack([tension * dx / dist, jnp.zeros_like(dx), tension * dz / dist])
-
-
-def harness_wrench(gm: GaitModel, cfg: HarnessConfig, data) -> jax.Array:
-    """(6,) [force, torque] in world axes for ``xfrc_applied[pelvis]``: the harness force
-    acts on the attachment point, so the wrench at the pelvis COM adds (point - COM) x F.
-    ``data`` needs ``qpos``, ``qvel``, ``subtree_com``/``geom_xpos`` (MuJoCo C data works too)."""
-    f = harness_force(gm, cfg, data)
-    tilt = data.qpos[gm.pelvis_qpos[2]]
-    a = float(gm.pelvis_ipos[0])                # pelvis COM x offset in its frame
-    # hinge axis (0,-1,0): body x axis in world = (cos t, 0, sin t)
-    h = cfg.attach_height
-    r = jnp.stack([-a * jnp.cos(tilt) - h * jnp.sin(tilt), jnp.zeros_like(tilt),
-                   -a * jnp.sin(tilt) + h * jnp.cos(tilt)])     # attachment point - COM
-    return jnp.concatenate([f, jnp.cross(r, f)])
-
-
-def apply_harness(gm: GaitModel, cfg: HarnessConfig, data: mjx.Data) -> mjx.Data:
-    """Write the harness wrench into ``data.xfrc_applied[pelvis]``; no-op if disabled."""
-    if not cfg.enabled:
-        return data
-    w = harness_wrench(gm, cfg, data).astype(data.xfrc_applied.dtype)
-    if cfg.window_s:
-        t0, t1 = cfg.window_s
-        w = jnp.where((data.time >= t0) & (data.time < t1), w, jnp.zeros_like(w))
-    return data.replace(xfrc_applied=data.xfrc_applied.at[gm.pelvis_body].set(w))
+    return data.actuator_force[gm.muscle_force_ids] * actuator_velocity(data)[gm.muscle_actuator_ids]

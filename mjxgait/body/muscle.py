@@ -16,8 +16,10 @@ stiff tendon, so a fixed number of Newton iterations from the previous length co
 the 1-ms step for every activation including 0 (``tests/test_muscle.py``). Its tension
 reaches MuJoCo through a force actuator on the same tendon (:mod:`mjxgait.body.model`).
 
-Adding a muscle model: one class with ``name``, ``init`` and ``step`` (see
-:class:`Compliant`) and one line in :data:`MUSCLE_MODELS`.
+Adding a muscle model: one module with a class like :class:`Compliant` (``external``,
+``init``, ``step``, ``output``) and one line in :data:`MUSCLE_MODELS`, by location
+(``"mine": "mjxgait.body.muscle_mine:Mine"``; ``docs/extending.md``). ``muscle.model``
+accepts the new name at once (the config reads this dict's keys from the source).
 """
 from __future__ import annotations
 
@@ -26,6 +28,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from mjxgait.core.resolve import resolve
 
 # --- De Groote et al. 2016 curves, constants as in OpenSim 4.6 DeGrooteFregly2016Muscle ----
 # (b11 raised from the paper's 0.8145 so that f_L(1) = 1, as OpenSim does)
@@ -159,11 +163,15 @@ class Compliant:
         return MuscleOut(ft * p.fmax, lmn, vm, act * p.fmax, pas * p.fmax, fl)
 
 
-MUSCLE_MODELS = {"rigid": Rigid, "compliant": Compliant}
+#: name -> model class, or its location ``"package.module:Class"`` (:func:`~mjxgait.core.resolve.resolve`)
+MUSCLE_MODELS: dict[str, type | str] = {
+    "rigid": Rigid,
+    "compliant": Compliant,
+}
 
 
 def make_muscle_model(name: str, **options):
     """The muscle model registered as ``name`` (:data:`MUSCLE_MODELS`)."""
     if name not in MUSCLE_MODELS:
         raise ValueError(f"unknown muscle model {name!r}; known: {sorted(MUSCLE_MODELS)}")
-    return MUSCLE_MODELS[name](**options)
+    return resolve(MUSCLE_MODELS[name])(**options)

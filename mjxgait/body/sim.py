@@ -25,53 +25,83 @@ import numpy as np
 
 from mjxgait.body import metabolics as met
 from mjxgait.body import model as mdl
+from mjxgait.body.fibers import compliant_mtu, fiber_state
+from mjxgait.body.harness import apply_harness
+from mjxgait.body.init_state import INIT_POSES, InitState, ids_of, init_state_mjdata, pose_qpos
 from mjxgait.core._mjx import mjx
 from mjxgait.core.batching import map_chunked
 from mjxgait.core.controller import Controller
+from mjxgait.core.schema import ConfigSchema, HarnessConfig, SimSection, default_of
 from mjxgait.core.types import Trajectory
+
+
+def _sim(name: str):
+    """The schema's default of ``sim.<name>``."""
+    return default_of(SimSection, name)
 
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Static rollout settings (hashable).
+    """Static rollout settings (hashable), built from the config's sections by
+    :meth:`from_sections`; each default is the schema's (:mod:`mjxgait.core.schema`, where
+    every key is documented).
 
     duration_s: simulated time [s]; control_dt: controller tick [s] (a multiple of the
     model timestep); record_dt: trajectory sampling [s] (a multiple of control_dt);
     fall_height: pelvis height [m] under which the candidate has fallen; max_trunk_lean:
     |trunk angle| [rad] over which it has fallen; init_speed: initial forward pelvis
-    speed [m/s]; harness: supportive harness (thesis §3.3.2.1); init_pose: "stand" (the
-    model's keyframe) or "walk" (:data:`WALK_POSE`, right heel strike); remat: wrap each
-    record-sample scan step in ``jax.checkpoint``, so reverse mode stores only the carry per
-    record sample and recomputes its ticks (same values; memory O(n_records) instead of
-    O(physics steps)); push: () or (force [N], duration [s], first [s], interval [s]
-    [, x, z]): horizontal pushes on the pelvis, the first backward, then alternating every
-    interval (SCONE's perturbed-gait protocol: 100 N, 0.2 s, from 3 s, every 2 s),
-    :func:`push_force`; the optional (x, z) [m] is the point of application in the pelvis
-    frame (forward, up; default the pelvis COM), SCONE's ``position_offset``;
-    init_state: an :class:`InitState` (named joint positions / velocities / activations
-    over ``init_pose``, e.g. SCONE's initial state), None = off; record_body: also record
-    the whole-body COM, the toes' COMs, the joint speeds and the Wang 2012 effort power
-    (its mean over each record interval) in ``aux`` (keys ``body.*``, :func:`body_signals`;
-    SCONE's measures, :mod:`mjxgait.analysis.scone_measure`).
+    speed [m/s]; harness: the ``[harness]`` section (:mod:`mjxgait.body.harness`); init_pose:
+    "stand" (the model's keyframe) or "walk" (:data:`~mjxgait.body.init_state.WALK_POSE`,
+    right heel strike); remat: wrap each record-sample scan step in ``jax.checkpoint``, so
+    reverse mode stores only the carry per record sample and recomputes its ticks (same
+    values; memory O(n_records) instead of O(physics steps)); push: () or (force [N],
+    duration [s], first [s], interval [s] [, x, z]): horizontal pushes on the pelvis, the
+    first backward, then alternating every interval (SCONE's perturbed-gait protocol: 100 N,
+    0.2 s, from 3 s, every 2 s), :func:`push_force`; the optional (x, z) [m] is the point of
+    application in the pelvis frame (forward, up; default the pelvis COM), SCONE's
+    ``position_offset``; init_state: an :class:`~mjxgait.body.init_state.InitState` (named
+    joint positions / velocities / activations over ``init_pose``, e.g. SCONE's initial
+    state), None = off; record_body: also record the whole-body COM, the toes' COMs, the
+    joint speeds and the Wang 2012 effort power (its mean over each record interval) in
+    ``aux`` (keys ``body.*``, :func:`body_signals`; SCONE's measures,
+    :mod:`mjxgait.analysis.scone_measure`).
     """
 
-    duration_s: float = 3.0
-    control_dt: float = 0.005
-    record_dt: float = 0.01
-    fall_height: float = 0.55
-    max_trunk_lean: float = 1.0
-    init_speed: float = 0.0
-    harness: mdl.HarnessConfig = field(default_factory=mdl.HarnessConfig)
-    unroll: int = 1
-    init_pose: str = "stand"
-    remat: bool = False
+    duration_s: float = default_of(ConfigSchema, "duration_s")
+    control_dt: float = _sim("control_dt")
+    record_dt: float = _sim("record_dt")
+    fall_height: float = _sim("fall_height")
+    max_trunk_lean: float = _sim("max_trunk_lean")
+    init_speed: float = _sim("init_speed")
+    harness: HarnessConfig = field(default_factory=HarnessConfig)
+    unroll: int = _sim("unroll")
+    init_pose: str = _sim("init_pose")
+    remat: bool = _sim("remat")
     push: tuple = ()
-    init_state: "InitState | None" = None
+    init_state: InitState | None = None
     record_body: bool = False
 
     def __post_init__(self):
         if self.init_pose not in INIT_POSES:
             raise ValueError(f"sim.init_pose must be one of {INIT_POSES}, got {self.init_pose!r}")
+
+    @classmethod
+    def from_sections(cls, duration_s: float, sim: SimSection, harness: HarnessConfig,
+                      init_state: InitState | None = None) -> SimConfig:
+        """The rollout settings of a config: ``duration_s`` [s], its ``[sim]`` and
+        ``[harness]`` sections, and the :class:`~mjxgait.body.init_state.InitState` that
+        ``sim.init_state`` names (loaded by the caller; None = off). The push protocol is
+        on when ``sim.push_force`` > 0; ``sim.scone_measure`` turns on ``record_body``.
+        ValueError for a ``sim.push_offset`` that is not [] or [x, z]."""
+        if len(sim.push_offset) not in (0, 2):
+            raise ValueError(f"sim.push_offset must be [] or [x, z] [m], got {list(sim.push_offset)!r}")
+        push = ((sim.push_force, sim.push_duration_s, sim.push_start_s, sim.push_interval_s)
+                + tuple(float(x) for x in sim.push_offset)) if sim.push_force > 0 else ()
+        return cls(duration_s=duration_s, control_dt=sim.control_dt, record_dt=sim.record_dt,
+                   fall_height=sim.fall_height, max_trunk_lean=sim.max_trunk_lean,
+                   init_speed=sim.init_speed, harness=harness, unroll=sim.unroll,
+                   init_pose=sim.init_pose, remat=sim.remat, push=push, init_state=init_state,
+                   record_body=bool(sim.scone_measure))
 
     def counts(self, timestep: float) -> tuple[int, int, int]:
         """(n_records, ticks per record, physics steps per tick), checked to be integers."""
@@ -161,141 +191,6 @@ def _select(keep_new, new, old):
     return jax.tree_util.tree_map(lambda a, b: jnp.where(keep_new, a, b), new, old)
 
 
-#: Mid-stride start "walk" [rad], OpenSim signs: the shipped human reference cycle
-#: (mjxgait/data/reference_default.npz, Falisse et al. 2019 subject 1, 11-stride mean) at
-#: phase 0 = right initial contact, rounded to 0.1 deg; trunk upright as in "stand".
-WALK_POSE: dict[str, float] = {
-    "hip_r": 0.4765, "knee_r": -0.2129, "ankle_r": 0.0646,      # 27.3, -12.2, 3.7 deg
-    "hip_l": -0.2862, "knee_l": -0.2391, "ankle_l": 0.2391,     # -16.4, -13.7, 13.7 deg
-    "pelvis_tilt": 0.0,
-}
-INIT_POSES = ("stand", "walk")
-CONTACT_PENETRATION = 0.001     # [m] lowest foot sphere below the floor, as in the stand key
-
-
-def pose_qpos(gm: "mdl.GaitModel", pose: str = "stand") -> np.ndarray:
-    """(nq,) start posture: the "stand" keyframe, or :data:`WALK_POSE` with the pelvis height
-    set so that the lowest foot contact sphere sinks :data:`CONTACT_PENETRATION` into z = 0."""
-    q = gm.standing_qpos()
-    if pose == "stand":
-        return q
-    if pose not in INIT_POSES:
-        raise ValueError(f"unknown init pose {pose!r}; known: {INIT_POSES}")
-    m = gm.mj_model
-    for name, v in WALK_POSE.items():
-        q[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]] = v
-    d = mujoco.MjData(m)
-    d.qpos[:] = q
-    mujoco.mj_kinematics(m, d)
-    low = np.min(d.geom_xpos[gm.foot_geoms, 2] - m.geom_size[gm.foot_geoms, 0])
-    q[gm.pelvis_qpos[1]] -= low + CONTACT_PENETRATION
-    return q
-
-
-@dataclass(frozen=True)
-class InitState:
-    """A start state by name (hashable): ``qpos`` / ``qvel`` ((joint, value), ...) over the
-    ``init_pose`` posture and the ``init_speed`` start, ``activation`` ((muscle, a), ...)
-    (others keep the model's initial activation), and ``contact_load`` > 0: the pelvis
-    height is then moved until the total foot contact force |F| is that fraction of body
-    weight, to SCONE's 10 % (``initial_load``, FixTkState: the named pelvis height is the
-    search's start), 0 = keep the named height. ``source``: where the numbers came from."""
-
-    qpos: tuple = ()
-    qvel: tuple = ()
-    activation: tuple = ()
-    contact_load: float = 0.0
-    source: str = ""
-
-    @classmethod
-    def from_dict(cls, doc: dict, source: str = "") -> "InitState":
-        """From ``{"qpos": {joint: value}, "qvel": {...}, "activation": {muscle: a},
-        "contact_load": x}`` (a JSON file's content; other keys are ignored)."""
-        def pairs(key):
-            v = doc.get(key, {})
-            if not isinstance(v, dict) or not all(isinstance(x, (int, float)) and np.isfinite(x) for x in v.values()):
-                raise ValueError(f"init state {source}: {key!r} must map names to finite numbers")
-            return tuple((str(k), float(x)) for k, x in v.items())
-        load = doc.get("contact_load", 0.0)
-        if not isinstance(load, (int, float)) or not 0.0 <= load <= 5.0:
-            raise ValueError(f"init state {source}: contact_load must be in [0, 5] BW, got {load!r}")
-        return cls(pairs("qpos"), pairs("qvel"), pairs("activation"), float(load), source)
-
-    @classmethod
-    def load(cls, path) -> "InitState":
-        import json
-        from pathlib import Path
-        return cls.from_dict(json.loads(Path(path).read_text()), str(path))
-
-
-def _ids_of(m, objtype, names, what: str) -> list[int]:
-    ids = [mujoco.mj_name2id(m, objtype, n) for n in names]
-    bad = [n for n, i in zip(names, ids) if i < 0]
-    if bad:
-        raise ValueError(f"init state: unknown {what} {bad}")
-    return ids
-
-
-def contact_load(gm: "mdl.GaitModel", d: mujoco.MjData) -> float:
-    """Total |contact force| [BW] of the foot spheres in ``d`` (after ``mj_forward``):
-    the norm of each contact's normal + friction force, summed (SCONE's leg load)."""
-    m, feet, total, f6 = gm.mj_model, set(int(g) for g in gm.foot_geoms), 0.0, np.zeros(6)
-    for i in range(d.ncon):
-        c = d.contact[i]
-        if c.geom1 in feet or c.geom2 in feet:
-            mujoco.mj_contactForce(m, d, i, f6)
-            total += float(np.linalg.norm(f6[:3]))
-    return total / gm.body_weight
-
-
-def init_state_mjdata(gm: "mdl.GaitModel", cfg: SimConfig) -> mujoco.MjData:
-    """MuJoCo C data of the start state (:func:`initial_data` without the MJX transfer)."""
-    m = gm.mj_model
-    d = mujoco.MjData(m)
-    d.qpos[:] = pose_qpos(gm, cfg.init_pose)
-    d.qvel[:] = 0.0
-    d.qvel[gm.pelvis_qvel[0]] = cfg.init_speed
-    st = cfg.init_state
-    if st is not None:
-        O = mujoco.mjtObj
-        for (name, v), j in zip(st.qpos, _ids_of(m, O.mjOBJ_JOINT, [n for n, _ in st.qpos], "joint(s)")):
-            d.qpos[m.jnt_qposadr[j]] = v
-        for (name, v), j in zip(st.qvel, _ids_of(m, O.mjOBJ_JOINT, [n for n, _ in st.qvel], "joint(s)")):
-            d.qvel[m.jnt_dofadr[j]] = v
-        for (name, v), a in zip(st.activation, _ids_of(m, O.mjOBJ_ACTUATOR, [n for n, _ in st.activation],
-                                                       "muscle(s)")):
-            if m.actuator_actadr[a] >= 0:
-                d.act[m.actuator_actadr[a]] = v
-        if st.contact_load > 0:
-            iz = gm.pelvis_qpos[1]
-
-            def load_at(z):
-                d.qpos[iz] = z
-                mujoco.mj_forward(m, d)
-                return contact_load(gm, d)
-            # SCONE's FixTkState (sconeopensim3/ModelOpenSim3.cpp at 02840feee25d): up in
-            # 0.1-m steps while loaded above the target, down in 0.1-m steps until above it,
-            # then bisection until within 10 % of the target (fix_accuracy 0.1)
-            thr, top = st.contact_load, float(d.qpos[iz])
-            while load_at(top) > thr:
-                top += 0.1
-            bottom = top - 0.1
-            while load_at(bottom) <= thr:
-                bottom -= 0.1
-            for _ in range(100):
-                mid = 0.5 * (top + bottom)
-                f = load_at(mid)
-                if abs(f - thr) / thr <= 0.1:
-                    break
-                if f > thr:
-                    bottom = mid
-                else:
-                    top = mid
-            d.qpos[iz] = mid
-    mujoco.mj_forward(m, d)
-    return d
-
-
 def initial_data(gm: "mdl.GaitModel", cfg: SimConfig) -> mjx.Data:
     """Start posture ``cfg.init_pose`` with the configured initial forward speed, then the
     named joints, velocities and activations of ``cfg.init_state`` (if any)."""
@@ -321,7 +216,7 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
     force_idx = jnp.asarray(gm.compliant_force_ids)
     if cfg.record_body:
         present = jnp.asarray(muscle_present(gm), jnp.float32)
-        toes = jnp.asarray(_ids_of(gm.mj_model, mujoco.mjtObj.mjOBJ_BODY, ["toes_r", "toes_l"], "body"))
+        toes = jnp.asarray(ids_of(gm.mj_model, mujoco.mjtObj.mjOBJ_BODY, ["toes_r", "toes_l"], "body"))
         basal_wang = met.WANG2012_BASAL_W_PER_KG * float(np.sum(gm.mj_model.body_mass))
     push_arm = None
     if len(cfg.push) == 6:                         # point of application (x, z) in the pelvis frame
@@ -329,7 +224,7 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
 
     def physics(_, x):
         d, lm, mo = x
-        d = mdl.apply_harness(gm, hcfg, d)
+        d = apply_harness(gm, hcfg, d)
         if cfg.push:                               # pelvis pushes on top of the harness wrench
             fx = push_force(cfg.push, d.time).astype(d.xfrc_applied.dtype)
             if not hcfg.enabled:
@@ -341,7 +236,7 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
                 d = d.replace(xfrc_applied=d.xfrc_applied.at[pb, 3:].add(
                     jnp.cross(r, jnp.stack([fx, 0.0 * fx, 0.0 * fx]))))
         if comp:                                   # elastic tendons: fibre state, then force
-            lmt, _ = mdl.compliant_mtu(gm, d)
+            lmt, _ = compliant_mtu(gm, d)
             lm, mo = gm.muscle_model.step(mp, lm, lmt, d.act[comp_act], gm.timestep)
             d = d.replace(ctrl=d.ctrl.at[force_idx].set(-jnp.maximum(mo.tendon_force, 0.0)))
         return mjx.step(m, d), lm, mo
@@ -361,7 +256,7 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
         d, s, cs, lm, mo = _select(step_ok, (d_new, s_new, cs_new, lm_new, mo_new), (c.d, c.s, c.cs, c.lm, c.mo))
         power = jnp.where(step_ok, mdl.muscle_power(gm, d_new), 0.0)
         work = c.work + jnp.sum(jnp.maximum(power, 0.0)) * cfg.control_dt
-        f = mdl.fiber_state(gm, d_new, mo_new if comp else None)
+        f = fiber_state(gm, d_new, mo_new if comp else None)
         rate = jnp.sum(met.bhargava2004(mass, u, f.fiber_length, f.fiber_velocity,
                                         f.active_force, f.passive_force).total) + basal
         energy = c.energy + jnp.where(step_ok, rate, 0.0) * cfg.control_dt

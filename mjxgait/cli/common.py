@@ -137,6 +137,46 @@ def load_params(spec, path: Path, *, strict: bool = False):
     return theta
 
 
+def resolve_config(config=None, sets=(), over=None):
+    """The :class:`~mjxgait.scenario.config.Config` of the Python API's ``config`` argument:
+    a Config (``sets``/``over`` applied with :meth:`Config.with_`), or a config name, TOML path
+    or None (the embedded default) loaded with ``sets`` (``"key=value"`` strings, as ``--set``)
+    and ``over`` (keyword overrides: dotted keys, or ``__`` for the dot, e.g.
+    ``optimizer__population=8``), exactly as the command line's ``--set``."""
+    from mjxgait.scenario.config import Config, load_config, parse_override
+    over = {k.replace("__", "."): v for k, v in (over or {}).items()}
+    if isinstance(config, Config):
+        if not sets and not over:
+            return config
+        changes = {".".join(k): v for k, v in (parse_override(t) for t in sets)}
+        return config.with_({**changes, **over})
+    texts = list(sets) + [f"{k}={_toml_value(v)}" for k, v in over.items()]
+    return load_config(config, texts)
+
+
+def _toml_value(v) -> str:
+    """A Python value as the TOML literal of an override (strings quoted, lists, tables)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{json.dumps(str(k))} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, str):
+        return json.dumps(v)
+    return repr(v)
+
+
+def params_point(spec, shipped: Path, params: Path | None = None, *, strict: bool = False):
+    """(free vector, source) of a run: the ``params`` file, else the config's ``shipped`` file
+    if it exists, else the controller defaults (:func:`load_params` for the files)."""
+    if params is not None:
+        return load_params(spec, params, strict=strict), str(params)
+    if shipped.is_file():
+        return load_params(spec, shipped, strict=strict), str(shipped)
+    return spec.defaults(free_only=True), "controller defaults"
+
+
 def _warning_printer(original):
     from mjxgait.core.errors import ConfigWarning
 

@@ -4,7 +4,8 @@ Evaluates one parameter set (default: the config's shipped parameters
 sweeps/params/<name>.json, else the controller defaults) and writes summary.json,
 trajectory.npz, figures and a video; --format opensim adds the OpenSim files of
 python -m mjxgait.export. Progress goes to stderr; the result line and the verdict (walks or
-falls, how many acceptance bands pass) to stdout. --list lists the configs.
+falls, how many acceptance bands pass) to stdout. --list lists the configs. The same from
+Python: ``mjxgait.run_simulation`` (:mod:`mjxgait.cli.api.simulation`).
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import time
 from pathlib import Path
 
 from mjxgait.cli.common import (add_config_args, check_out_dir, check_params_file, list_or_require_config,
-                                load_params, run_main, setup_jax_env)
+                                run_main, setup_jax_env)
 from mjxgait.cli.console import make_parser
 
 
@@ -48,31 +49,12 @@ def _main(argv=None) -> int:
     check_out_dir(out, allow_nonempty=args.force, hint="use --force to overwrite it, or another --out",
                   create=False)
     setup_jax_env()
-    from mjxgait.core.runinfo import Progress, provenance, r4
-    from mjxgait.scenario.experiment import build_experiment
-    ex = build_experiment(cfg)
-    if args.params is not None:
-        theta, source = load_params(ex.spec, args.params, strict=args.strict), str(args.params)
-    else:
-        p = ex.shipped_params_path()
-        if p.is_file():
-            theta, source = load_params(ex.spec, p, strict=args.strict), str(p)
-        else:
-            theta, source = ex.spec.defaults(free_only=True), "controller defaults"
-    say = Progress(args.quiet)
-    say(f"{cfg.name}: {cfg.controller.arch} controller, parameters from {source}, "
-        f"{cfg.duration_s:g} s -> {out}")
-    from mjxgait.output.report import evaluate_one, write_outputs
-    t0 = time.perf_counter()
-    ev = evaluate_one(ex, theta, say=say, cached=True)
-    summary = write_outputs(ex, ev, out, figures=cfg.output.figures and not args.no_figures,
-                            video=cfg.output.video and not args.no_video, say=say,
-                            extra={"params_source": source, "wall_s": time.perf_counter() - t0,
-                                   **provenance(cfg.seed)})
-    if args.format == "opensim":
-        from mjxgait.output.export import export_run
-        files = export_run(out)
-        say(f"OpenSim files: {', '.join(p.name for p in files)}")
+    from mjxgait.cli.api.simulation import run_simulation
+    from mjxgait.cli.progress import Progress, r4
+    r = run_simulation(cfg, out, params=args.params, strict=args.strict, progress=not args.quiet,
+                       figures=not args.no_figures, video=not args.no_video, format=args.format,
+                       say=Progress(args.quiet))
+    summary = r.summary
     state = "FAILED (non-finite state)" if summary["failed"] else f"fell={summary['fell']}"
     print(f"{cfg.name}: distance {r4(summary['distance_m'])} m, speed {r4(summary['speed_m_s'])} m/s, "
           f"{state}, xcorr {r4(summary['xcorr'])} -> {out}/summary.json")

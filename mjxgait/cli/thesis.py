@@ -55,7 +55,8 @@ def _main(argv=None) -> int:
     check_out_dir(out, allow_nonempty=args.force, hint="use --force to overwrite it, or another --out",
                   create=False)
     setup_jax_env()
-    from mjxgait.core.runinfo import Progress
+    from mjxgait.cli.progress import Progress
+    from mjxgait.cli.provenance import code_version
     from mjxgait.scenario.experiment import build_experiment
     load_params(build_experiment(gait_cfg).spec, Path(params), strict=True)
     out.mkdir(parents=True, exist_ok=True)
@@ -64,7 +65,7 @@ def _main(argv=None) -> int:
     from mjxgait.output.thesis import run_thesis
     from mjxgait.output import thesis_report
     t0 = time.perf_counter()
-    doc = run_thesis(args.gait, Path(params), out, only, progress=say)
+    doc = run_thesis(args.gait, Path(params), out, only, progress=say, code_version=code_version())
     files = thesis_report.write_thesis(doc, out)
     say(f"wrote {', '.join(p.name for p in files)} in {time.perf_counter() - t0:.0f} s")
     print(f"thesis experiments on {args.gait} -> {out / 'thesis.md'}")

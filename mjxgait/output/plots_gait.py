@@ -2,7 +2,7 @@
 diagram. numpy arrays of ONE candidate (no batch axis), one PNG each.
 
 A stride starts at initial contact, the rising edge of the robust stance of
-:mod:`mjxgait.analysis.gait_events` (called ``hs`` there): the first contact of any part of
+:mod:`mjxgait.analysis.gait.events` (called ``hs`` there): the first contact of any part of
 the foot. It is a heel strike only where the heel lands first, so the figures say "initial
 contact", and say so when the heel never carries load.
 """
@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjxgait.analysis.gait_events import raw_onsets, stance_mask  # noqa: E402
+from mjxgait.analysis.gait.events import raw_onsets, stance_mask  # noqa: E402
 from mjxgait.output.plots import _save  # noqa: E402
 
 FOOT = ("right", "left")
@@ -81,7 +81,7 @@ def _contact_note(m) -> str:
 def gait_diagram(t, grf_heel, grf_toe, alive, path, *, on: float = 0.05, off: float = 0.02,
                  raw_threshold: float = 1e-3, skip_s: float = 0.0) -> Path:
     """Stance bars per foot over time (robust stance: hysteresis, bounce / tap / 0.2-s swing
-    rules of ``mjxgait.analysis.gait_events``), loaded samples as ticks above the bars and raw
+    rules of ``mjxgait.analysis.gait.events``), loaded samples as ticks above the bars and raw
     contact onsets as crosses below (chatter). t (T,) [s]; grf_heel, grf_toe (T, 2) [BW];
     alive (T,)."""
     t = np.asarray(t, float)

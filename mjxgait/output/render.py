@@ -1,7 +1,10 @@
 """Headless video of a recorded gait (MuJoCo's renderer; EGL on GPU machines and on Mesa).
 
-``MUJOCO_GL`` defaults to ``egl`` here; rendering failures are returned as an error
-string by :func:`render_video` so a sweep never dies for want of OpenGL.
+The OpenGL backend: ``MUJOCO_GL`` as the user set it; the command-line mains set ``egl``
+before mujoco is imported (:func:`mjxgait.cli.common.setup_jax_env`); a render called from
+the Python API without it gets ``egl`` too, on Linux, when it renders its first frame
+(:func:`headless_gl`; importing this module changes nothing). Rendering failures are
+returned as an error string by :func:`render_video` so a sweep never dies for want of OpenGL.
 
 Frames go straight into an ffmpeg encoder (the binary that ``imageio-ffmpeg`` ships) through
 a pipe, one at a time, so memory does not grow with the run's length. The encoder is started
@@ -12,14 +15,27 @@ from the encoder; an interrupted or failed encode removes its partial file.
 """
 from __future__ import annotations
 
+import importlib
 import os
+import platform
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+
+def headless_gl() -> None:
+    """Give MuJoCo's renderer a headless OpenGL backend if none was chosen: on Linux, with
+    ``MUJOCO_GL`` unset, set it to ``egl``. mujoco reads the variable when it is imported, so
+    if it was imported already (it was, for the model) its backend module is read again."""
+    if os.environ.get("MUJOCO_GL") or platform.system() != "Linux":
+        return
+    os.environ["MUJOCO_GL"] = "egl"
+    if "mujoco" in sys.modules:
+        from mujoco.rendering.classic import gl_context
+        importlib.reload(gl_context)
 
 
 def frame_indices(n_samples: int, record_dt: float, fps: int) -> np.ndarray:
@@ -99,6 +115,7 @@ def iter_frames(mj_model, qpos: np.ndarray, indices=None, *, width: int = 480,
     """Yield RGB frames (height, width, 3) uint8 of the ``qpos`` rows (T, nq) at ``indices``
     (default: every row) from a side-view camera tracking ``track_body``; a repeated index
     yields the previous frame again without rendering it."""
+    headless_gl()
     import mujoco
 
     qpos = np.asarray(qpos)

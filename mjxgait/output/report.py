@@ -6,24 +6,28 @@ In ``summary.json`` each acceptance band of ``gait.acceptance`` names its value 
 it measures (``{"speed_m_s": 1.2, "band": [1.0, 1.5], "result": "pass", "pass": true}``,
 ``no_fall``: ``{"fell": false, "required": false, ...}``); a band the run cannot measure
 (no stride in a short run) has ``"result": "not measurable"`` and ``"pass": null``.
-``summary["bands"]`` lists the band names by result.
+``summary["bands"]`` lists the band names by result. Every gait number of the summary
+(``period_s``, ``cadence_steps_min``, ``stride_length_m``, ``double_support``,
+``step_asymmetry``, ``n_strides`` (right foot) and the ``gait`` object) comes from the one
+event system, :mod:`mjxgait.analysis.gait.events`. ``reference`` records the human
+reference the run was scored against: its ``path`` and ``sha256``.
 """
 from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxgait.analysis import gait
 from mjxgait.analysis import objectives
+from mjxgait.analysis.gait import summary as gait_summary
 from mjxgait.output import plots
 from mjxgait.output import plots_gait
 from mjxgait.scenario.experiment import Experiment
-from mjxgait.analysis.reference import load_default_reference
 from mjxgait.analysis.rhythm import constant_segments, dominant_frequency, segment_frequencies, upward_crossings
 from mjxgait.output.render import render_video
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
@@ -90,61 +94,42 @@ def cpg_frequency(ex: Experiment, aux: dict, theta_full: np.ndarray, skip: int) 
     return float("nan") if f is None else f
 
 
-def program_fingerprint(ex: Experiment) -> str | None:
-    """What the compiled rollout of ``ex`` depends on beyond the code, for the program cache
-    of :func:`mjxgait.core.runinfo.compile_step`: the resolved config, the rollout settings
-    and the bytes of every file a config value names. None (no caching) for a model outside
-    the package's ``models/`` folder, whose included files the cache could not watch. Only
-    for an ``ex`` straight from ``build_experiment(ex.cfg)``."""
-    import hashlib
-    from mjxgait.core.resources import models_dir
-    from mjxgait.scenario.config import to_toml
-    m = Path(ex.cfg.model)
-    if m.suffix == ".xml" or m.is_absolute() or len(m.parts) > 1:
-        if m.resolve().parent != models_dir().resolve():
-            return None
-
-    def strings(v):
-        if isinstance(v, dict):
-            return [x for w in v.values() for x in strings(w)]
-        if isinstance(v, (list, tuple)):
-            return [x for w in v for x in strings(w)]
-        return [v] if isinstance(v, str) and v else []
-    files = sorted({Path(v) for v in strings(ex.cfg.to_dict()) if Path(v).is_file()})
-    named = "".join(f"\n{f}: {hashlib.sha256(f.read_bytes()).hexdigest()}" for f in files)
-    return to_toml(ex.cfg) + "\n" + repr(ex.sim_cfg) + named
-
-
-def evaluate_one(ex: Experiment, theta, say=None, *, cached: bool = False) -> dict:
-    """Roll out one free vector and compute everything reported. Returns numpy arrays.
-    ``say``: a :class:`mjxgait.core.runinfo.Progress` to report compiling / simulating / scoring.
-    ``cached``: reuse the compiled rollout from the program cache when it holds it (only for
-    an ``ex`` straight from ``build_experiment(ex.cfg)``, as the CLIs build it)."""
-    from mjxgait.core import runinfo
+def evaluate_one(ex: Experiment, theta, say=None, *, compile_step=None) -> dict:
+    """Roll out one free vector ``theta (n_free,)`` and compute everything reported. Returns
+    numpy arrays. ``say(msg)``: reports simulating / scoring (default silent).
+    ``compile_step(key, jitted, *args) -> compiled``: compiles the rollout apart from the run
+    (the shells' :func:`mjxgait.cli.program_cache.rollout_compiler`: compile lines and the
+    program cache); None: compiled on its first call."""
     theta = jnp.asarray(theta, jnp.float32)[None]
-    say = say or runinfo.Progress(quiet=True)
+    say = say or (lambda msg: None)
     fn = ex.evaluate_jit
-    fingerprint = program_fingerprint(ex) if cached else None
-    if not say.quiet or fingerprint is not None:   # compile apart from the run, to say where the time goes
-        fn = runinfo.compile_step(say, f"the {ex.cfg.controller.arch} rollout of {ex.cfg.name} "
-                                  f"({ex.cfg.duration_s:g} s)", fn, theta, fingerprint=fingerprint)
-    with say.step(f"simulating {ex.cfg.duration_s:g} s"):
-        res, fit, terms = jax.block_until_ready(fn(theta))
+    if compile_step is not None:                 # compile apart from the run, to say where the time goes
+        fn = compile_step(f"the {ex.cfg.controller.arch} rollout of {ex.cfg.name} "
+                          f"({ex.cfg.duration_s:g} s)", fn, theta)
+    t0 = time.perf_counter()
+    say(f"simulating {ex.cfg.duration_s:g} s ...")
+    res, fit, terms = jax.block_until_ready(fn(theta))
+    say(f"simulating {ex.cfg.duration_s:g} s: done in {time.perf_counter() - t0:.3g} s")
     say("scoring (gait events, cross-correlation with the reference)")
     o = ex.cfg.objective
     xr = objectives.xcorr_terms(res.traj, ex.reference, signals=ex.signals,
                                 periods=tuple(float(p) for p in ex.periods), n_shifts=o.n_shifts,
                                 skip_s=o.skip_s, dt=ex.sim_cfg.record_dt)
-    _, gp = gait.analyse_trajectory(res.traj, skip_s=o.skip_s, dt=ex.sim_cfg.record_dt)
-    # robust gait measures (mjxgait issue 12): summary["gait"], period_s and cadence
-    gsum, gm = gait.summarise_gait(res.traj, load_default_reference(), skip_s=o.skip_s,
-                                   dt=ex.sim_cfg.record_dt, with_measures=True,
-                                   leg_length=gait.leg_length_m(ex.gm.mj_model),
-                                   body_mass=ex.gm.body_weight / 9.81)
+    # the chatter-proof gait measures (mjxgait issue 12): summary["gait"] and its top-level numbers
+    gait_inputs = gait_kw(ex)
+    gsum, gm = gait_summary.summarise_gait(res.traj, skip_s=o.skip_s, dt=ex.sim_cfg.record_dt,
+                                           with_measures=True, **gait_inputs)
     one = lambda tree: jax.tree_util.tree_map(lambda a: np.asarray(a[0]), tree)  # noqa: E731
     return dict(res=one(res), fitness=float(fit[0]), terms={k: float(v[0]) for k, v in terms.items()},
-                xcorr=one(xr), gait=one(gp), theta_full=np.asarray(ex.expand(theta)[0]),
-                gait_summary=gsum, gait_measures=gm)
+                xcorr=one(xr), theta_full=np.asarray(ex.expand(theta)[0]),
+                gait_summary=gsum, gait_measures=gm, gait_inputs=gait_inputs)
+
+
+def gait_kw(ex: Experiment) -> dict:
+    """What :func:`mjxgait.analysis.gait.summary.summarise_gait` needs from the experiment:
+    its human reference ``ref`` and the model's facts, ``leg_length`` [m] and ``body_mass`` [kg]."""
+    return dict(ref=ex.reference, leg_length=gait_summary.leg_length_m(ex.gm.mj_model),
+                body_mass=ex.gm.body_weight / 9.81)
 
 
 def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
@@ -154,10 +139,11 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
     say = say or (lambda msg: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    res, m, xr, gp = ev["res"], ev["res"].metrics, ev["xcorr"], ev["gait"]
+    res, m, xr, g = ev["res"], ev["res"].metrics, ev["xcorr"], dict(ev["gait_summary"])
     tr = res.traj
     dur = float(m.duration_s)
     skip = int(round(ex.cfg.objective.skip_s / ex.sim_cfg.record_dt))
+    g["acceptance"] = named_bands(g["acceptance"])
     summary = {
         "config": ex.cfg.name,
         "distance_m": float(m.distance_m),
@@ -166,12 +152,12 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
         "failed": bool(m.failed),
         "fall_time_s": float(m.fall_time_s),
         "duration_s": dur,
-        "period_s": _f(gp.period_s),
-        "stride_length_m": _f(gp.stride_length_m),
-        "cadence_steps_min": _f(gp.cadence_steps_min),
-        "double_support": _f(gp.double_support),
-        "step_asymmetry": _f(gp.step_asymmetry),
-        "n_strides": int(gp.n_strides),
+        "period_s": g["period_s"],
+        "stride_length_m": g["stride_length_m"],
+        "cadence_steps_min": g["cadence_steps_min"],
+        "double_support": g["double_support"],
+        "step_asymmetry": g["step_asymmetry"],
+        "n_strides": g["n_strides"][0],
         "xcorr_period_s": float(xr.period),
         "xcorr_phase_s": float(xr.phase),
         "cpg_frequency_hz": _f(cpg_frequency(ex, res.aux, ev["theta_full"], skip)),
@@ -180,13 +166,10 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
         "fitness": _f(ev["fitness"]),
         "terms": {k: _f(v) for k, v in ev["terms"].items()},
         "work_pos_j": float(m.work_pos_j),
+        "gait": g,
+        "bands": band_results(g["acceptance"]),
+        "reference": {"path": ex.reference.path, "sha256": ex.reference.sha256},
     }
-    if "gait_summary" in ev:          # robust events replace the chatter-prone IC ones
-        g = dict(ev["gait_summary"])
-        g["acceptance"] = named_bands(g["acceptance"])
-        summary.update(gait=g, period_s=g["period_s"], cadence_steps_min=g["cadence_steps_min"],
-                       stride_length_m=g["stride_length_m"], double_support=g["double_support"],
-                       n_strides=g["n_strides"][0], bands=band_results(g["acceptance"]))
     if getattr(ex.cfg.sim, "scone_measure", ""):       # SCONE's objective (issue 23)
         from mjxgait.analysis import scone_measure
         summary["scone"] = scone_measure.from_rollout(ex, res)
@@ -217,9 +200,8 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
         figs["ground_forces"] = plots.ground_forces(t, tr.grf_heel, tr.grf_toe, out / "ground_forces.png")
         figs["pelvis"] = plots.pelvis(t, tr.pelvis_pos, tr.pelvis_vel, out / "pelvis.png",
                                       segments=segments)
-        if "gait_measures" in ev:
-            figs.update(plots_gait.gait_figures(tr, ev["gait_measures"], load_default_reference(), out,
-                                                skip_s=ex.cfg.objective.skip_s))
+        figs.update(plots_gait.gait_figures(tr, ev["gait_measures"], ex.reference, out,
+                                            skip_s=ex.cfg.objective.skip_s))
         figs["muscles"] = plots.muscles(t, tr.excitation, tr.activation, out / "muscles.png")
         p = plots.controller_signals(t, res.aux, out / "controller_signals.png",
                                      ex.ctrl.signal_names or None)
@@ -253,7 +235,7 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
 
 
 def named_bands(acc: dict) -> dict:
-    """An :func:`mjxgait.analysis.gait.acceptance` dict -> its ``summary.json`` form (module
+    """An :func:`mjxgait.analysis.gait.summary.acceptance` dict -> its ``summary.json`` form (module
     docstring): each value keyed by its measure, ``result`` pass / fail / not measurable
     (a value of None, e.g. no stride; a per-foot list with a failing foot fails), ``pass``
     None when not measurable. ``all_pass`` is kept."""
@@ -266,7 +248,7 @@ def named_bands(acc: dict) -> dict:
             out[name] = {"fell": item["value"], "required": False,
                          "result": "pass" if item["pass"] else "fail", "pass": bool(item["pass"])}
             continue
-        key = gait.BANDS[name][0] if name in gait.BANDS else "value"
+        key = gait_summary.BANDS[name][0] if name in gait_summary.BANDS else "value"
         v, (lo, hi) = item["value"], item["band"]
         vals = v if isinstance(v, list) else [v]
         outside = any(x is not None and ((lo is not None and x < lo) or (hi is not None and x > hi))

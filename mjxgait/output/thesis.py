@@ -105,14 +105,12 @@ def fog(gait, params, out, say=None) -> dict:
 def gait_row(ev, skip_s: float = PD_SKIP_S) -> dict:
     """The clinical gait measures of one run after ``skip_s``: speed, stride length, cadence,
     double support, stance fraction (mean of the feet), stride-time CV, stalled share."""
-    from mjxgait.analysis import gait
-    from mjxgait.analysis.reference import load_default_reference
+    from mjxgait.analysis.gait.summary import summarise_gait
     t, px, alive = _traj(ev)
     dt = float(t[1] - t[0])
     import jax
     batched = jax.tree_util.tree_map(lambda a: np.asarray(a)[None], ev["res"].traj)   # (1, ...)
-    g, m = gait.summarise_gait(batched, load_default_reference(), skip_s=skip_s, dt=dt,
-                               with_measures=True)
+    g, m = summarise_gait(batched, skip_s=skip_s, dt=dt, with_measures=True, **ev["gait_inputs"])
     st = [s for s in g["stance_fraction"] if s is not None]
     v1 = tm.moving_speed(t, px)
     after = (t >= skip_s) & np.isfinite(v1)
@@ -181,16 +179,16 @@ RUNNERS = {"balance": balance, "fog": fog, "parkinson": parkinson, "init": init}
 
 
 def run_thesis(gait: str = GAIT_DEFAULT, params: Path | None = None, out: Path = Path("thesis"),
-               experiments=EXPERIMENTS, progress=None) -> dict:
+               experiments=EXPERIMENTS, progress=None, *, code_version: str | None = None) -> dict:
     """Every experiment of ``experiments`` on ``gait`` (parameters: ``params``, default the
-    gait's shipped file); ``progress(msg)`` gets a line per experiment. Returns thesis.json."""
+    gait's shipped file); ``progress(msg)`` gets a line per experiment; ``code_version`` is
+    recorded (the shells pass :func:`mjxgait.cli.provenance.code_version`). Returns thesis.json."""
     from mjxgait.core.resources import sweeps_dir
     from mjxgait.core.versions import installed_versions
-    from mjxgait.core.runinfo import code_version
     params = Path(params) if params is not None else Path(sweeps_dir()) / "params" / f"{gait}.json"
     say = progress or (lambda msg: None)
     doc = {"gait": gait, "params": str(params), "experiments": {}, "wall_s": {},
-           "code_version": code_version(), "versions": installed_versions()}
+           "code_version": code_version, "versions": installed_versions()}
     for name in experiments:
         say(f"{name} ...")
         t0 = time.perf_counter()

@@ -9,7 +9,7 @@ bool of one candidate. Speeds are pelvis progress over a window divided by its l
 - :func:`fog_measures`: §5.3.3 freezing of gait (before / during / after, restart time).
 - :func:`init_measures`: §5.4 gait initiation (mean speed after release, time to walk).
 - :func:`stride_time_cv`: stride-to-stride variability of the stride time from the robust
-  heel strikes (:mod:`mjxgait.analysis.gait_events`), the clinical "stride time CV".
+  heel strikes (:mod:`mjxgait.analysis.gait.events`), the clinical "stride time CV".
 """
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """Declarative sweep/simulation configs: TOML files in ``sweeps/`` over the embedded
 defaults, ``--set key=value`` overrides, strict validation.
 
-Every key that may appear is in :data:`DEFAULTS`; an unknown key, a wrong type or a bad
+Every key that may appear is declared once, with its default, rules and doc, in
+:mod:`mjxgait.core.schema` (:data:`DEFAULTS` is derived from it); an unknown key, a wrong type or a bad
 value raises :class:`ConfigError` with the offending dotted key (and a suggestion for a
 misspelling). Tables listed in :data:`OPEN_TABLES` take arbitrary keys (e.g. MLR
 schedules and objective weights); their consumers validate them.
@@ -27,174 +28,59 @@ import functools
 import math
 import tomllib
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from mjxgait.core import schema
 from mjxgait.core.errors import ConfigError, ConfigWarning  # noqa: F401  (re-exported)
 from mjxgait.core.resources import sweeps_dir
+from mjxgait.core.schema_base import freeze, thaw
 
 SWEEPS_DIR = sweeps_dir()       # the package's copy in a wheel, else the repository's sweeps/
 
 
-def _arch_names() -> tuple[str, ...]:
-    """The keys of :data:`mjxgait.spinal.registry.REGISTRY`, read from that file's source
-    (``ast``), so that validating a config imports neither jax nor mujoco (the CLIs check
-    their input before those imports; a test keeps this equal to the imported registry).
-    Falls back to importing the registry if the source cannot be read."""
+def registry_names(module: str, table: str) -> tuple[str, ...]:
+    """The keys of the registry dict ``table`` of ``mjxgait.<module>`` (e.g. ``spinal.registry``,
+    ``REGISTRY``), read from that file's source (``ast``: an assignment of a dict literal with
+    string keys), so that validating a config imports neither jax nor mujoco (the CLIs check
+    their input before those imports; tests keep this equal to the imported registries).
+    Falls back to importing the module if the source cannot be read."""
     import ast
-    src = Path(__file__).resolve().parents[1] / "spinal" / "registry.py"
+    import importlib
+    src = Path(__file__).resolve().parents[1].joinpath(*module.split(".")).with_suffix(".py")
     try:
         for node in ast.parse(src.read_text()).body:
-            if (isinstance(node, ast.AnnAssign) and getattr(node.target, "id", None) == "REGISTRY"
-                    and isinstance(node.value, ast.Dict)):
+            target = node.target if isinstance(node, ast.AnnAssign) else (
+                node.targets[0] if isinstance(node, ast.Assign) and len(node.targets) == 1 else None)
+            if getattr(target, "id", None) == table and isinstance(node.value, ast.Dict):
                 return tuple(k.value for k in node.value.keys)
     except (OSError, SyntaxError, AttributeError):
         pass
-    from mjxgait.spinal.registry import ARCH_NAMES
-    return ARCH_NAMES
+    return tuple(getattr(importlib.import_module(f"mjxgait.{module}"), table))
+
+
+def _arch_names() -> tuple[str, ...]:
+    """The architectures: the keys of :data:`mjxgait.spinal.registry.REGISTRY`."""
+    return registry_names("spinal.registry", "REGISTRY")
 
 
 ARCH_NAMES: tuple[str, ...] = _arch_names()
+#: the muscle models: the keys of :data:`mjxgait.body.muscle.MUSCLE_MODELS`
+MUSCLE_MODEL_NAMES: tuple[str, ...] = registry_names("body.muscle", "MUSCLE_MODELS")
 
 
-# The embedded default: a small sweep that finishes in minutes on a 2-core CPU.
-# `sweeps/default.toml` holds the same values (a test keeps them equal).
-DEFAULTS: dict[str, Any] = {
-    "name": "default",
-    "seed": 0,
-    "duration_s": 2.0,
-    "model": "gait2d",
-    "sim": {
-        "control_dt": 0.005,
-        "record_dt": 0.01,
-        "timestep": 0.0,            # 0 = the model's own
-        "iterations": 0,            # 0 = the model's own solver iterations
-        "ls_iterations": 0,
-        "fall_height": 0.55,
-        "max_trunk_lean": 1.0,
-        "init_speed": 0.0,
-        "init_pose": "stand",       # "stand" | "walk" (mid-stride, right heel strike; sim.py)
-        "chunk": 0,                 # candidates per device chunk, 0 = whole population
-        "unroll": 1,                # unroll factor of the physics sub-step loop (speed only)
-        "slope_deg": 0.0,           # ground slope [deg], > 0 uphill (gravity tilted in the sagittal plane)
-        "push_force": 0.0,          # [N] horizontal pelvis pushes (SCONE's perturbed-gait protocol); 0 = none
-        "push_duration_s": 0.2,     # each push lasts this long [s]
-        "push_start_s": 3.0,        # the first push (backward) [s]
-        "push_interval_s": 2.0,     # then every interval, alternating forward / backward [s]
-        "push_offset": [],          # [x, z] point of the push in the pelvis frame [m]; [] = the pelvis COM
-        "init_state": "",           # named start state over init_pose: sweeps/init_states/<name>.json or a path; "" = none
-        "scone_measure": "",        # "gait10" | "gait05": report SCONE's objective (min_velocity 1.0 | 0.5 m/s)
-    },
-    "muscle": {
-        "model": "rigid",           # "rigid" (MuJoCo muscles) | "compliant" (elastic tendon, mjxgait.body.muscle)
-        "muscles": [],              # the compliant ones: base names ("soleus") or full ("soleus_r"); [] = all
-        "tendon_strain": 0.049,     # tendon strain at F_max (De Groote 2016 / OpenSim default)
-        "fiber_damping": 0.01,      # fibre damping [F_max per v_max l_opt]
-    },
-    "harness": {
-        "enabled": True,
-        "k": 5000.0,
-        "rest_length": 0.7,
-        "anchor_height": 0.0,       # 0 = model default
-        "damping": 0.0,             # 0 = model default
-        "window_s": [],             # [t0, t1]: the harness acts only for t0 <= t < t1 [s]; [] = always
-    },
-    "controller": {
-        "arch": "openloop",
-        "fixed": [],                # parameter names held at their defaults
-        "free": [],                 # parameter names freed (overrides `fixed` / spec)
-        "options": {},              # architecture-specific options (open table)
-    },
-    "mlr": {
-        "sigma_s": 0.0,             # > 0: one constant sigma_s for every CPG (replaces schedule)
-        "schedules": {},            # open table: signal -> [[t, value], ...]
-    },
-    "objective": {
-        "weights": {"xcorr": 1.0, "distance": 0.05},   # open table, see mjxgait.analysis.objectives
-        "signals": "joints",        # "joints" | "joints+emg" | "joints+grf" | "joints+emg+grf"
-        "period_min": 0.8,
-        "period_max": 2.0,
-        "n_periods": 25,
-        "n_shifts": 40,
-        "skip_s": 0.5,
-        "target_speed": 1.3,
-        "target_foot_load": 0.8,    # [BW] mean vertical GRF target (0.8 with harness, 1.0 without)
-        "speed_band": [1.1, 1.4],   # [m/s] speed_band term: no cost inside [lo, hi]
-        "grf_threshold": 1.5,       # [BW] grf_excess term: per-foot vGRF above this is penalised
-        "trunk_target": 0.0,        # [rad] trunk term: RMS lean about this target
-        "robust_starts": 1,         # > 1: score each candidate from this many perturbed starts
-        "robust_speed": 0.05,       # half-range of their initial forward-speed offsets [m/s]
-        "robust_reduce": "min",     # "min" | "mean" over the starts (optimiser fitness only)
-    },
-    "optimizer": {
-        "strategy": "cma",          # "cma" | "sep_cma"
-        "population": 16,
-        "generations": 6,
-        "sigma_init": 0.15,         # initial step, fraction of each parameter range
-        "bounds": "reflect",        # "reflect" | "sigmoid" (mjxgait.search.cmaes)
-        "restarts": 0,
-        "devices": 1,               # shard the population over N local devices; 0 = all
-        "checkpoint_every": 1,
-        "init": "defaults",         # initial mean: "defaults" | "shipped" (sweeps/params/<name>.json)
-        "refine_steps": -1,         # gradient refinement after the search; -1 = the problem
-        "refine_lr": 0.0,           #   class's default (mjxgait.search.refine.REFINE_DEFAULTS: off on
-        "refine_clip": 1.0,         #   contact problems), 0 = off; lr, horizon, perturbation
-        "refine_duration_s": 0.0,   #   scale 0 / perturb -1 = class default
-        "refine_perturb": -1,       # Gaussian-smoothing perturbations per step (0 = none)
-        "refine_perturb_scale": 0.0,  # their scale in z units
-        "max_wall_s": 0.0,          # > 0: end the search (normally) after this many seconds of this run
-        "fidelity": {               # multi-fidelity evaluation (mjxgait.search.fidelity); off when empty
-            "stages_s": [],         # stage end times [s] before the full duration, increasing
-            "keep": [],             # fraction of the population continuing after each stage
-        },
-    },
-    "output": {
-        "figures": True,
-        "video": True,
-        "video_fps": 30,
-    },
-}
-
-OPEN_TABLES = {"controller.options", "mlr.schedules", "objective.weights"}
-CHOICES = {
-    "controller.arch": ARCH_NAMES,              # mjxgait.spinal.registry
-    "objective.signals": ("joints", "joints+emg", "joints+grf", "joints+emg+grf"),
-    "optimizer.strategy": ("cma", "sep_cma"),
-    "optimizer.bounds": ("reflect", "sigmoid"),
-    "optimizer.init": ("defaults", "shipped"),
-    "objective.robust_reduce": ("min", "mean"),
-    "sim.init_pose": ("stand", "walk"),
-    "sim.scone_measure": ("", "gait10", "gait05"),    # mjxgait.analysis.scone_measure
-    "muscle.model": ("rigid", "compliant"),
-}
-POSITIVE = {"duration_s", "sim.control_dt", "sim.record_dt", "sim.unroll", "objective.robust_starts",
-            "optimizer.population",
-            "optimizer.sigma_init", "objective.n_periods", "objective.n_shifts"}
-# Sane / physical ranges [lo, hi] (inclusive, None = unbounded), checked when a value is read
-# so that an absurd value fails at once, before any compile: e.g. duration_s <= 1 h of
-# simulated time (the record buffers hold duration_s / record_dt samples per candidate).
-RANGES = {
-    "duration_s": (0.0, 3600.0), "seed": (0, 2**31 - 1),
-    "sim.control_dt": (0.0, 0.1), "sim.record_dt": (0.0, 1.0), "sim.timestep": (0.0, 0.01),
-    "sim.iterations": (0, 1000), "sim.ls_iterations": (0, 1000), "sim.fall_height": (0.0, 2.0),
-    "sim.max_trunk_lean": (0.0, math.pi), "sim.init_speed": (-5.0, 5.0), "sim.chunk": (0, None),
-    "sim.unroll": (1, 1000), "sim.slope_deg": (-20.0, 20.0), "sim.push_force": (0.0, 2000.0),
-    "sim.push_duration_s": (0.0, 10.0), "sim.push_start_s": (0.0, 3600.0), "sim.push_interval_s": (0.01, 3600.0),
-    "harness.k": (0.0, 1e6), "harness.rest_length": (0.0, 3.0), "harness.anchor_height": (0.0, 5.0),
-    "harness.damping": (0.0, 1e5),
-    "muscle.tendon_strain": (0.005, 0.2), "muscle.fiber_damping": (0.0, 1.0),
-    "objective.period_min": (0.0, 10.0), "objective.period_max": (0.0, 10.0),
-    "objective.n_periods": (1, 1000), "objective.n_shifts": (1, 1000), "objective.skip_s": (0.0, 3600.0),
-    "objective.target_speed": (0.0, 10.0), "objective.robust_starts": (1, 1000),
-    "objective.robust_speed": (0.0, 5.0),
-    "optimizer.population": (1, 10**7), "optimizer.generations": (0, 10**6),
-    "optimizer.sigma_init": (0.0, 10.0), "optimizer.restarts": (0, 1000),
-    "optimizer.checkpoint_every": (0, None), "optimizer.refine_steps": (-1, 10**6),
-    "optimizer.refine_lr": (0.0, 10.0), "optimizer.refine_clip": (0.0, None),
-    "optimizer.refine_duration_s": (0.0, 3600.0), "optimizer.refine_perturb": (-1, 4096),
-    "optimizer.refine_perturb_scale": (0.0, 10.0), "output.video_fps": (1, 240),
-}
+# Derived from the schema (mjxgait.core.schema), with the registry's architectures as the
+# choices of controller.arch: the defaults dict (`sweeps/default.toml` holds the same values,
+# a test keeps them equal), the open tables and the rules of each key.
+DEFAULTS: dict[str, Any] = schema.defaults()
+OPEN_TABLES: set[str] = schema.open_tables()
+RULES: dict[str, tuple] = schema.rules()
+RULES["controller.arch"] = (ARCH_NAMES, False, (None, None))
+RULES["muscle.model"] = (MUSCLE_MODEL_NAMES, False, (None, None))
+CHOICES = {k: c for k, (c, _, _) in RULES.items() if c is not None}
+POSITIVE = {k for k, (_, pos, _) in RULES.items() if pos}
+RANGES = {k: r for k, (_, _, r) in RULES.items() if r != (None, None)}
 
 
 def _walk(defaults: dict, given: dict, prefix: str, out: dict) -> None:
@@ -235,13 +121,11 @@ def _coerce(dotted: str, ref: Any, val: Any) -> Any:
     elif isinstance(ref, dict):
         if not isinstance(val, dict):
             raise ConfigError(f"config key {dotted!r} must be a table, got {val!r}")
-    if dotted in CHOICES and val not in CHOICES[dotted]:
-        raise ConfigError(f"config key {dotted!r} must be one of {CHOICES[dotted]}, got {val!r}")
-    if dotted in POSITIVE and not val > 0:
-        raise ConfigError(f"config key {dotted!r} must be > 0, got {val!r}")
-    lo, hi = RANGES.get(dotted, (None, None))
-    if (lo is not None and val < lo) or (hi is not None and val > hi):
-        raise ConfigError(f"config key {dotted!r} must be in [{lo}, {'inf' if hi is None else hi}], got {val!r}")
+    if dotted in RULES:
+        try:
+            schema.check_value(dotted, val, *RULES[dotted])
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
     return val
 
 
@@ -382,198 +266,13 @@ def _check_skip(cfg: dict) -> None:
 
 
 # -- the typed, resolved config ---------------------------------------------------------------
-# One frozen dataclass per section of DEFAULTS (same keys; tests/test_config.py keeps them equal).
-# Values are DEFAULTS' types with lists as tuples and open tables as FrozenTable.
-
-class FrozenTable(Mapping):
-    """A read-only mapping (an open table: ``controller.options``, ``mlr.schedules``,
-    ``objective.weights``); nested lists are tuples, nested tables FrozenTables. Equal to a
-    dict with the same items; hashable when its values are."""
-
-    __slots__ = ("_d",)
-
-    def __init__(self, items: Mapping[str, Any] = ()):
-        object.__setattr__(self, "_d", {k: _freeze(v) for k, v in dict(items).items()})
-
-    def __getitem__(self, key: str) -> Any:
-        return self._d[key]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._d)
-
-    def __len__(self) -> int:
-        return len(self._d)
-
-    def __hash__(self) -> int:
-        return hash(tuple(sorted(self._d.items())))
-
-    def __setattr__(self, name, value):
-        raise AttributeError("FrozenTable is read-only")
-
-    def __reduce__(self):
-        return FrozenTable, (self._d,)
-
-    def __repr__(self) -> str:
-        return f"FrozenTable({self._d!r})"
-
-
-def _freeze(v: Any) -> Any:
-    if isinstance(v, Mapping):
-        return v if isinstance(v, FrozenTable) else FrozenTable(v)
-    if isinstance(v, (list, tuple)):
-        return tuple(_freeze(x) for x in v)
-    return v
-
-
-def _thaw(v: Any) -> Any:
-    if isinstance(v, Mapping):
-        return {k: _thaw(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_thaw(x) for x in v]
-    return v
-
-
-class _Section:
-    """Shared by the section dataclasses: ``to_dict()``, the plain (TOML/JSON) values."""
-
-    def to_dict(self) -> dict[str, Any]:
-        return {f.name: (v.to_dict() if isinstance(v := getattr(self, f.name), _Section) else _thaw(v))
-                for f in dataclasses.fields(self)}
-
+# The sections of mjxgait.core.schema; values are DEFAULTS' types with lists as tuples and
+# open tables as FrozenTable.
 
 @dataclasses.dataclass(frozen=True)
-class SimSection(_Section):
-    """``[sim]``: time steps [s], start state, fall criteria, batching (see DEFAULTS)."""
-    control_dt: float
-    record_dt: float
-    timestep: float
-    iterations: int
-    ls_iterations: int
-    fall_height: float
-    max_trunk_lean: float
-    init_speed: float
-    init_pose: str
-    chunk: int
-    unroll: int
-    slope_deg: float
-    push_force: float
-    push_duration_s: float
-    push_start_s: float
-    push_interval_s: float
-    push_offset: tuple[float, ...]
-    init_state: str
-    scone_measure: str
-
-
-@dataclasses.dataclass(frozen=True)
-class MuscleSection(_Section):
-    """``[muscle]``: muscle model, which muscles use it, tendon strain at F_max, fibre damping."""
-    model: str
-    muscles: tuple[str, ...]
-    tendon_strain: float
-    fiber_damping: float
-
-
-@dataclasses.dataclass(frozen=True)
-class HarnessSection(_Section):
-    """``[harness]``: the supportive harness (§3.3.2.1); stiffness [N/m], lengths [m]."""
-    enabled: bool
-    k: float
-    rest_length: float
-    anchor_height: float
-    damping: float
-    window_s: tuple[float, ...]
-
-
-@dataclasses.dataclass(frozen=True)
-class ControllerSection(_Section):
-    """``[controller]``: architecture, fixed/freed parameter names, options (open table)."""
-    arch: str
-    fixed: tuple[str, ...]
-    free: tuple[str, ...]
-    options: FrozenTable
-
-
-@dataclasses.dataclass(frozen=True)
-class MLRSection(_Section):
-    """``[mlr]``: constant sigma_s (> 0 replaces the schedule) and schedules (open table)."""
-    sigma_s: float
-    schedules: FrozenTable
-
-
-@dataclasses.dataclass(frozen=True)
-class ObjectiveSection(_Section):
-    """``[objective]``: term weights (open table) and the scoring settings."""
-    weights: FrozenTable
-    signals: str
-    period_min: float
-    period_max: float
-    n_periods: int
-    n_shifts: int
-    skip_s: float
-    target_speed: float
-    target_foot_load: float
-    speed_band: tuple[float, ...]
-    grf_threshold: float
-    trunk_target: float
-    robust_starts: int
-    robust_speed: float
-    robust_reduce: str
-
-
-@dataclasses.dataclass(frozen=True)
-class FidelitySection(_Section):
-    """``[optimizer.fidelity]``: stage end times [s] and keep fractions (off when empty)."""
-    stages_s: tuple[float, ...]
-    keep: tuple[float, ...]
-
-
-@dataclasses.dataclass(frozen=True)
-class OptimizerSection(_Section):
-    """``[optimizer]``: CMA-ES, restarts, devices, checkpoints, refinement, fidelity."""
-    strategy: str
-    population: int
-    generations: int
-    sigma_init: float
-    bounds: str
-    restarts: int
-    devices: int
-    checkpoint_every: int
-    init: str
-    refine_steps: int
-    refine_lr: float
-    refine_clip: float
-    refine_duration_s: float
-    refine_perturb: int
-    refine_perturb_scale: float
-    max_wall_s: float
-    fidelity: FidelitySection
-
-
-@dataclasses.dataclass(frozen=True)
-class OutputSection(_Section):
-    """``[output]``: figures and video of the report."""
-    figures: bool
-    video: bool
-    video_fps: int
-
-
-@dataclasses.dataclass(frozen=True)
-class Config(_Section):
-    """A resolved, validated config (:func:`load_config`). Immutable: derive copies with
-    :meth:`with_`."""
-    name: str
-    seed: int
-    duration_s: float
-    model: str
-    sim: SimSection
-    muscle: MuscleSection
-    harness: HarnessSection
-    controller: ControllerSection
-    mlr: MLRSection
-    objective: ObjectiveSection
-    optimizer: OptimizerSection
-    output: OutputSection
+class Config(schema.ConfigSchema):
+    """A resolved, validated config (:func:`load_config`): the fields of
+    :class:`~mjxgait.core.schema.ConfigSchema`. Immutable: derive copies with :meth:`with_`."""
 
     def with_(self, changes: Mapping[str, Any] | None = None, /, **kw: Any) -> Config:
         """A copy with ``changes`` (dotted keys, e.g. ``{"objective.skip_s": 0.1}``) and
@@ -583,24 +282,22 @@ class Config(_Section):
         told to change."""
         d = self.to_dict()
         for key, val in {**(changes or {}), **kw}.items():
-            _set_dotted(d, key.split("."), _thaw(val), f"with_({key}=...)")
+            _set_dotted(d, key.split("."), thaw(val), f"with_({key}=...)")
         _check_open(d)
         return _build(d)
 
 
-_SECTIONS: dict[str, type] = {"sim": SimSection, "muscle": MuscleSection, "harness": HarnessSection, "controller": ControllerSection,
-                              "mlr": MLRSection, "objective": ObjectiveSection,
-                              "optimizer": OptimizerSection, "output": OutputSection,
-                              "optimizer.fidelity": FidelitySection}
-
-
 def _build(d: dict, cls: type = Config, prefix: str = "") -> Any:
-    """The validated dict ``d`` -> the dataclass ``cls`` (sections recursively)."""
+    """The validated dict ``d`` -> the dataclass ``cls`` (sections recursively); a section's
+    own checks (e.g. ``harness.window_s``) raise ConfigError naming the section."""
     kw = {}
-    for k, v in d.items():
-        sub = _SECTIONS.get(prefix + k)
-        kw[k] = _build(v, sub, f"{prefix}{k}.") if sub is not None else _freeze(v)
-    return cls(**kw)
+    for f in dataclasses.fields(cls):
+        sub = f.metadata.get("section")
+        kw[f.name] = _build(d[f.name], sub, f"{prefix}{f.name}.") if sub is not None else freeze(d[f.name])
+    try:
+        return cls(**kw)
+    except ValueError as e:
+        raise ConfigError(f"{prefix.rstrip('.')}: {e}" if prefix else str(e)) from None
 
 
 def to_toml(cfg: Config) -> str:

@@ -18,6 +18,7 @@ import numpy as np
 from mjxgait.body import model as mdl
 from mjxgait.analysis import objectives
 from mjxgait.body import sim
+from mjxgait.body.init_state import InitState
 from mjxgait.scenario.config import SWEEPS_DIR, Config, ConfigError
 from mjxgait.core.controller import Controller
 from mjxgait.core.params import ParamSpec
@@ -27,14 +28,14 @@ from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 from mjxgait.core.batching import map_chunked
 
 
-def make_controller_from_config(cfg: Config, gm: "mdl.GaitModel | None" = None) -> Controller:
-    """Controller named by ``controller.arch``, built by its factory in
-    :data:`mjxgait.spinal.registry.REGISTRY` from ``controller.options``, the control tick, the
-    MLR table and ``gm`` (the loaded model, for controllers that need its geometry)."""
+def make_controller_from_config(cfg: Config, body: "mdl.BodyFacts | None" = None) -> Controller:
+    """Controller named by ``controller.arch``, built by :func:`mjxgait.spinal.registry.make`
+    from ``controller.options``, the control tick, the MLR table and ``body`` (the loaded
+    model's :class:`~mjxgait.body.model.BodyFacts`, for controllers that need its body weight
+    or geometry)."""
     sigma = cfg.mlr.sigma_s
-    ctx = registry.BuildContext(dt=cfg.sim.control_dt, schedules=cfg.mlr.schedules,
-                                sigma_s=sigma if sigma > 0 else None, gm=gm)
-    return registry.make(cfg.controller.arch, cfg.controller.options, ctx)
+    return registry.make(cfg.controller.arch, cfg.controller.options, dt=cfg.sim.control_dt,
+                         mlr=cfg.mlr.schedules, sigma_s=sigma if sigma > 0 else None, body=body)
 
 
 def xcorr_signal_names(cfg: Config, reference: Reference) -> tuple[str, ...]:
@@ -54,7 +55,7 @@ class Experiment:
     ctrl: Controller
     spec: ParamSpec            # controller spec with the config's free/fixed choice
     sim_cfg: sim.SimConfig
-    reference: Reference
+    reference: Reference       # the human reference, every signal (the xcorr selects ``signals``)
     signals: tuple[str, ...]
     periods: np.ndarray
 
@@ -97,29 +98,19 @@ class Experiment:
         """(fitness (B,), terms dict of (B,)). Failed candidates get NaN fitness (the
         optimiser gives them its worst value). ``skip_s``: override of objective.skip_s
         (partial trajectories of :mod:`mjxgait.search.fidelity`)."""
-        o = self.cfg.objective
-        xkw = dict(signals=self.signals, periods=tuple(float(x) for x in self.periods),
-                   n_shifts=o.n_shifts, skip_s=o.skip_s if skip_s is None else skip_s)
-        if smooth_temperature is not None:
-            xkw["smooth_temperature"] = smooth_temperature
         fit, terms = objectives.evaluate(
-            res.traj, dict(o.weights), reference=self.reference, target_speed=o.target_speed,
-            dt=self.sim_cfg.record_dt, xcorr_kw=xkw, fail_fitness=jnp.nan,
-            target_foot_load=o.target_foot_load, cost_kw=self.cost_kw)
+            res.traj, self.cfg.objective, dt=self.sim_cfg.record_dt, reference=self.reference,
+            signals=self.signals, periods=self.periods, skip_s=skip_s,
+            smooth_temperature=smooth_temperature, fail_fitness=jnp.nan, **self.cost_kw)
         failed = res.metrics.failed
         terms = dict(terms, failed=failed.astype(jnp.float32))
         return jnp.where(failed, jnp.nan, fit), terms
 
     @functools.cached_property
     def cost_kw(self) -> dict:
-        """Keyword arguments of the :mod:`mjxgait.analysis.gait_costs` terms from the config (and
-        the reference cycles of the heel-strike-aligned ``hs_corr``)."""
-        from mjxgait.analysis.gait_measures import reference_curves
-        o = self.cfg.objective
-        lo, hi = (float(x) for x in o.speed_band)
-        return dict(joint_range=self.gm.joint_range, speed_lo=lo, speed_hi=hi,
-                    grf_threshold=o.grf_threshold, trunk_target=o.trunk_target,
-                    body_mass=self.gm.body_weight / 9.81, ref_curves=reference_curves(load_default_reference()))
+        """The model's facts that the objective terms need (:func:`mjxgait.analysis.objectives.
+        evaluate`): joint range (6, 2) [rad] and body mass [kg]."""
+        return dict(joint_range=self.gm.joint_range, body_mass=self.gm.body_weight / 9.81)
 
     def start_offsets(self) -> np.ndarray:
         """(S,) initial forward-speed offsets [m/s] of the robust starts (``objective.
@@ -151,14 +142,51 @@ class Experiment:
         is :meth:`score` of :meth:`rollout`. This is what the sweep optimises; reports
         (``simulate``, ``best/``) show the nominal start."""
         fid = self.cfg.optimizer.fidelity
-        from mjxgait.search.fidelity import active_stages, staged_score
+        from mjxgait.search.fidelity import active_stages
         stages, keep = active_stages(fid.stages_s, fid.keep, self.cfg.duration_s)
         if stages:
-            return staged_score(self, theta, stages, keep)
+            return self.staged_score(theta, stages, keep)
         if len(self.start_offsets()) == 1:
             return self.score(self.rollout(theta))
         fits, terms = self.start_scores(theta)
         return reduce_starts(fits, terms, self.cfg.objective.robust_reduce)
+
+    def staged_score(self, theta, stages_s, keep):
+        """Fitness (B,) and terms {name: (B,)} of ``theta (B, n_free)`` under multi-fidelity
+        evaluation (:mod:`mjxgait.search.fidelity`): the search gets this experiment's rollout
+        as plain ``start`` / ``advance`` / ``score`` / ``alive`` callables. Extra terms ``sim_s``
+        (simulated seconds of each candidate) and ``stage`` (stages it was simulated in); a
+        partial trajectory is scored with ``skip_s`` at most a quarter of its length.
+        jit-traceable."""
+        from mjxgait.search.fidelity import stage_bounds, stage_sizes, staged
+        P = self.expand(jnp.asarray(theta, jnp.float32))
+        gm, ctrl, cfg = self.gm, self.ctrl, self.sim_cfg
+        rdt = cfg.record_dt
+        skip0 = float(self.cfg.objective.skip_s)
+
+        def advance(p, c, n):
+            c, (tr, _, _) = sim.rollout_advance(gm, ctrl, cfg, p, c, n)
+            return c, tr
+
+        def score(carry, traj, n, last):
+            metrics = jax.vmap(lambda c: sim.rollout_metrics(gm, cfg, c))(carry)
+            res = sim.RolloutResult(traj, {}, metrics, None)
+            return self.score(res, skip_s=None if last else min(skip0, 0.25 * n * rdt))
+
+        return staged(P, start=lambda p: sim.rollout_start(gm, ctrl, cfg, p), advance=advance,
+                      score=score, alive=lambda c: c.alive,
+                      bounds=stage_bounds(stages_s, cfg.duration_s, rdt),
+                      sizes=stage_sizes(P.shape[0], keep), record_dt=rdt)
+
+    def search_fitness(self, theta):
+        """What the sweep's CMA-ES optimises (:func:`mjxgait.search.cmaes.make_generation`'s
+        ``fitness_fn``): theta (B, n_free) -> (fitness (B,), failed (B,) bool, terms
+        {name: (B,)}), :meth:`robust_score` with the term ``sim_s`` (simulated seconds per
+        candidate: the full duration per start unless the multi-fidelity stages report it)."""
+        fit, terms = self.robust_score(theta)
+        if "sim_s" not in terms:
+            terms["sim_s"] = jnp.full(fit.shape, self.cfg.duration_s * len(self.start_offsets()), jnp.float32)
+        return fit, terms.pop("failed") > 0, terms
 
     def fitness(self, theta):
         """theta (B, n_free) -> fitness (B,), higher is better, NaN = failed."""
@@ -193,19 +221,19 @@ def init_state_path(name: str) -> Path:
     raise ConfigError(f"sim.init_state: {name!r} is neither a file nor a name in {SWEEPS_DIR / 'init_states'}")
 
 
-def load_init_state(name: str) -> "sim.InitState | None":
-    """The :class:`~mjxgait.body.sim.InitState` of ``sim.init_state`` ("" = None)."""
+def load_init_state(name: str) -> "InitState | None":
+    """The :class:`~mjxgait.body.init_state.InitState` of ``sim.init_state`` ("" = None)."""
     if not name:
         return None
     try:
-        return sim.InitState.load(init_state_path(name))
+        return InitState.load(init_state_path(name))
     except (ValueError, OSError) as e:
         raise ConfigError(f"sim.init_state: {e}") from None
 
 
 def build_experiment(cfg: Config) -> Experiment:
     """Resolve every part of a validated config (see :mod:`mjxgait.scenario.config`)."""
-    s, h = cfg.sim, cfg.harness
+    s = cfg.sim
     try:
         mu = cfg.muscle
         gm = mdl.load_model(cfg.model, timestep=s.timestep or None,
@@ -217,26 +245,11 @@ def build_experiment(cfg: Config) -> Experiment:
     except ValueError as e:
         raise ConfigError(f"muscle.muscles: {e}") from None
     try:
-        harness = mdl.HarnessConfig(enabled=h.enabled, k=h.k, rest_length=h.rest_length,
-                                    anchor_height=h.anchor_height, damping=h.damping,
-                                    window_s=tuple(float(x) for x in h.window_s))
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"harness: {e}") from None
-    if len(s.push_offset) not in (0, 2):
-        raise ConfigError(f"sim.push_offset must be [] or [x, z] [m], got {list(s.push_offset)!r}")
-    push = ((s.push_force, s.push_duration_s, s.push_start_s, s.push_interval_s)
-            + tuple(float(x) for x in s.push_offset)) if s.push_force > 0 else ()
-    sim_cfg = sim.SimConfig(duration_s=cfg.duration_s, control_dt=s.control_dt,
-                            record_dt=s.record_dt, fall_height=s.fall_height,
-                            max_trunk_lean=s.max_trunk_lean, init_speed=s.init_speed,
-                            harness=harness, unroll=s.unroll, init_pose=s.init_pose,
-                            push=push, init_state=load_init_state(s.init_state),
-                            record_body=bool(s.scone_measure))
-    try:
+        sim_cfg = sim.SimConfig.from_sections(cfg.duration_s, s, cfg.harness, load_init_state(s.init_state))
         sim_cfg.counts(gm.timestep)
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    ctrl = make_controller_from_config(cfg, gm)
+    ctrl = make_controller_from_config(cfg, gm.facts)
     spec = ctrl.spec
     try:
         if cfg.controller.fixed:
@@ -268,4 +281,4 @@ def build_experiment(cfg: Config) -> Experiment:
     reference = load_default_reference()
     signals = xcorr_signal_names(cfg, reference)
     periods = np.linspace(o.period_min, o.period_max, o.n_periods).astype(np.float32)
-    return Experiment(cfg, gm, ctrl, spec, sim_cfg, reference.select(list(signals)), signals, periods)
+    return Experiment(cfg, gm, ctrl, spec, sim_cfg, reference, signals, periods)

@@ -16,9 +16,11 @@ fixed it (``controller.fixed``). A sigma_s *schedule* cannot be lifted (it is a 
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -103,6 +105,84 @@ class Problem:
     def evaluate_jit(self):
         import jax
         return jax.jit(self.evaluate)
+
+    def diagnostics(self, value) -> dict[str, float]:
+        """The :data:`DIAGNOSTICS` columns of one :meth:`evaluate` row ``value (M + 3,)`` by
+        name: ``peak_foot_load_bw`` [BW], ``limit_fraction`` [1], ``failed`` (1.0 or 0.0)."""
+        M = len(self.measures)
+        return {n: float(value[M + k]) for k, n in enumerate(DIAGNOSTICS)}
+
+    def check_point(self, value) -> None:
+        """ConfigError if the rollout of the row ``value`` failed (non-finite state)."""
+        if self.diagnostics(value)["failed"] > 0:
+            raise ConfigError("the rollout at this parameter set fails (non-finite state): no sensitivity there")
+
+
+class SensitivitySettings(NamedTuple):
+    """How :func:`estimate` differentiates: ``estimator`` "auto" | "fwd" | "es"; ``seeds``
+    independent estimates per derivative (>= 2); ``pairs`` antithetic pairs per seed (es);
+    ``batch`` rollouts (es) or jvps (fwd) per compiled call; ``sigma`` smoothing width as a
+    fraction of each parameter's range (None: the estimator's default); ``fd_step`` central
+    finite-difference step, fraction of the range."""
+
+    estimator: str = "auto"
+    seeds: int = 4
+    pairs: int = 16
+    batch: int = 32
+    sigma: float | None = None
+    fd_step: float = 0.004
+
+
+class _Quiet:
+    def __call__(self, msg: str) -> None:
+        pass
+
+    def step(self, msg: str):
+        return contextlib.nullcontext()
+
+
+def estimate(pb: Problem, theta, wrt, fd_idx, st: SensitivitySettings, say=None):
+    """Run the chosen estimator at the point ``theta (n_free,)`` w.r.t. the free parameters
+    ``wrt`` (indices), with finite differences for ``fd_idx``: (Sensitivity, estimator,
+    reason). ``auto`` first rolls out the point (in the ES program's batch shape, so ES reuses
+    that compile) and applies :func:`mjxgait.analysis.sensitivity.choose_estimator` to its
+    named :meth:`Problem.diagnostics`. ``say``: a progress reporter (call and ``step``)."""
+    import jax
+    from mjxgait.analysis import sensitivity as sens
+    say = say or _Quiet()
+    cfg, M, S, N = pb.ex.cfg, len(pb.measures), st.seeds, st.pairs
+    fd_pts = sens.fd_points(theta, pb.ranges, fd_idx, st.fd_step) if fd_idx else None
+    n_extra = 0 if fd_pts is None else len(fd_pts)
+    key = jax.random.PRNGKey(cfg.seed)
+    est, reason, value = st.estimator, "requested", None
+    es_batch = min(st.batch, 2 * S * N + n_extra)
+    if est == "auto" and "rhythm_hz" in pb.measures and M == 1:
+        est, reason = sens.choose_estimator(body_measures=False, ground_contact=False)
+        say(f"auto -> {est}: {reason}")
+    elif est == "auto":
+        with say.step("nominal rollout (contacts decide the estimator; compiling first)"):
+            value = sens.map_batched(pb.evaluate_jit, theta[None], es_batch)[0]
+        pb.check_point(value)
+        d = pb.diagnostics(value)
+        est, reason = sens.choose_estimator(
+            ground_contact=bool(d["peak_foot_load_bw"] > sens.CONTACT_THRESHOLD_BW),
+            peak_load_bw=d["peak_foot_load_bw"],
+            limit_contact=bool(d["limit_fraction"] > 0), limit_fraction=d["limit_fraction"])
+        say(f"auto -> {est}: {reason}")
+    sigma = sens.DEFAULT_SIGMA[est] if st.sigma is None else st.sigma
+    if est == "es" and not sigma > 0:
+        raise ConfigError("--sigma 0 is not possible with the es estimator")
+    if est == "fwd":
+        n_jvp = len(wrt) * (2 * S + 1 if sigma > 0 else 1) + n_extra
+        with say.step(f"forward mode: {n_jvp} jvps of the {cfg.duration_s:g}-s rollout (compiling first)"):
+            res = sens.fwd_sensitivity(pb.evaluate, theta, pb.ranges, wrt, sigma=sigma, seeds=S, key=key,
+                                       batch=st.batch, extra_points=fd_pts)
+    else:
+        with say.step(f"ES: {2 * S * N + n_extra + (value is None)} rollouts of {cfg.duration_s:g} s"):
+            res = sens.es_sensitivity(pb.evaluate_jit, theta, pb.ranges, wrt, sigma=sigma, pairs=N, seeds=S,
+                                      key=key, batch=es_batch, extra_points=fd_pts, value=value)
+    pb.check_point(res.value)
+    return res, est, reason
 
 
 def build_problem(cfg: Config, measures: Sequence[str] | None = None) -> Problem:

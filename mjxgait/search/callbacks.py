@@ -8,8 +8,8 @@ KeyboardInterrupt, where ``on_end`` is skipped: the last checkpoint stands and r
 
 Concrete callbacks write the run folder (:mod:`mjxgait.search.checkpoint` formats):
 :class:`HistoryWriter` (history.csv), :class:`Checkpointer` (checkpoint.npz, population.npz),
-:class:`BestParamsWriter` (best_params.json) and :class:`ProgressBar` (tqdm and the compile
-lines on stderr). :func:`standard_callbacks` is the set ``run_cmaes(out_dir=...)`` uses.
+:class:`BestParamsWriter` (best_params.json) and :class:`ProgressBar` (tqdm, and the compile
+lines the shells hand it). :func:`standard_callbacks` is the set ``run_cmaes(out_dir=...)`` uses.
 """
 from __future__ import annotations
 
@@ -154,29 +154,32 @@ class BestParamsWriter(Callback):
 
 class ProgressBar(Callback):
     """tqdm bar over ``cfg.generations`` (best so far, generation best and mean, sigma,
-    failures, population) and ``[mjxgait]`` compile lines on stderr; ``enabled=False`` shows
-    nothing. Compile times are remembered either way (:func:`mjxgait.core.runinfo.remember_seconds`,
-    the estimate of the next compile line)."""
+    failures, population); ``enabled=False`` shows nothing. The shells add the compile lines:
+    ``say(msg)`` prints them (None: none), ``expect(name) -> str`` says what to expect of
+    compiling program ``name`` and ``remember(name, seconds)`` records its first generation's
+    wall time [s] (compile + run) for the next estimate (None: neither;
+    :func:`mjxgait.cli.progress.progress_bar` passes all three). ``remember`` is called even
+    when not ``enabled``."""
 
-    def __init__(self, enabled: bool = True):
+    def __init__(self, enabled: bool = True, *, say=None, expect=None, remember=None):
         self.enabled = enabled
+        self.say = say if (say is not None and enabled) else (lambda msg: None)
+        self.expect, self.remember = expect, remember
         self.bar = None
 
     def on_start(self, start):
         from tqdm.auto import tqdm
-
-        from mjxgait.core.runinfo import Progress
-        self.say = Progress(quiet=not self.enabled)
         self.bar = tqdm(total=start.cfg.generations, initial=min(start.meta["generation"], start.cfg.generations),
                         desc=f"{start.cfg.strategy}", disable=not self.enabled, dynamic_ncols=True)
 
     def on_compile(self, event):
-        from mjxgait.core.runinfo import expect_text, remember_seconds
         self.bar.clear()
         if event.seconds is None:
-            self.say(f"compiling {event.name} ({expect_text(event.name)}); the first generation includes it ...")
+            hint = f" ({self.expect(event.name)})" if self.expect is not None else ""
+            self.say(f"compiling {event.name}{hint}; the first generation includes it ...")
             return
-        remember_seconds(event.name, event.seconds)
+        if self.remember is not None:
+            self.remember(event.name, event.seconds)
         self.say(f"first generation (compile + run) took {event.seconds:.3g} s")
 
     def on_generation(self, info):
@@ -192,11 +195,14 @@ class ProgressBar(Callback):
 
 
 def standard_callbacks(out_dir, spec: ParamSpec, *, checkpoint_every: int = 10,
-                       progress: bool = True) -> list[Callback]:
+                       progress: bool | Callback = True, best_params: bool = True) -> list[Callback]:
     """The callbacks of ``run_cmaes(out_dir=..., checkpoint_every=..., progress=...)``:
-    history.csv, progress, checkpoint.npz + population.npz, best_params.json (``out_dir``
-    None: the progress bar only)."""
+    history.csv, progress, checkpoint.npz + population.npz, best_params.json (unless
+    ``best_params=False``; ``out_dir`` None: the progress only). ``progress``: a
+    :class:`ProgressBar` shown or not, or the progress callback itself (the shells' bar with
+    compile lines)."""
+    bar = progress if isinstance(progress, Callback) else ProgressBar(bool(progress))
     if out_dir is None:
-        return [ProgressBar(progress)]
-    return [HistoryWriter(out_dir), ProgressBar(progress), Checkpointer(out_dir, spec.free_names, checkpoint_every),
-            BestParamsWriter(out_dir, spec)]
+        return [bar]
+    return [HistoryWriter(out_dir), bar, Checkpointer(out_dir, spec.free_names, checkpoint_every),
+            *([BestParamsWriter(out_dir, spec)] if best_params else [])]

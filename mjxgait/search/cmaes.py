@@ -37,41 +37,60 @@ from jax.sharding import Mesh
 
 from mjxgait.core.batching import check_divisible, map_chunked
 from mjxgait.core.params import ParamSpec
+from mjxgait.core.schema import ConfigSchema, OptimizerSection, default_of
 from mjxgait.search import sharding
 from mjxgait.search.bounds import _box_maps
 
 
+def _opt(name: str):
+    """The schema's default of ``optimizer.<name>``."""
+    return default_of(OptimizerSection, name)
+
+
 @dataclass(frozen=True)
 class CMAConfig:
-    """CMA-ES settings (hashable). ``stall_generations=None`` -> ``10 + ceil(30 n / population)``
-    (Hansen's TolHistFun horizon). ``init_margin``: the initial mean's normalised position is
-    clipped into ``[m, 1 - m]`` so a default on a bound still lets the search move.
-    ``chunk``: evaluate the population in blocks of this many candidates with ``lax.map``
-    (bounded memory; :func:`mjxgait.core.batching.map_chunked`); None = all at once. evosax's
-    recombination weights are the fixed log weights over the best half, so no elite-ratio
-    knob is exposed. ``devices``: evaluate the population sharded over this many local
-    devices (:mod:`mjxgait.search.sharding`); None or 1 = one device (the default); 0 = all
-    local devices. Not part of :meth:`fingerprint`, so a resumed run may use another device
-    count. ``max_wall_s``: stop normally (with outputs) once the run's wall time [s] passes it."""
+    """CMA-ES settings (hashable). The fields that are config keys (``[optimizer]``, and the
+    top-level ``seed``) default to the schema's values (:mod:`mjxgait.core.schema`);
+    :meth:`from_section` builds one from a config. ``stall_generations=None`` -> ``10 +
+    ceil(30 n / population)`` (Hansen's TolHistFun horizon). ``init_margin``: the initial
+    mean's normalised position is clipped into ``[m, 1 - m]`` so a default on a bound still
+    lets the search move. ``chunk``: evaluate the population in blocks of this many
+    candidates with ``lax.map`` (bounded memory; :func:`mjxgait.core.batching.map_chunked`);
+    None = all at once. evosax's recombination weights are the fixed log weights over the
+    best half, so no elite-ratio knob is exposed. ``devices``: evaluate the population
+    sharded over this many local devices (:mod:`mjxgait.search.sharding`); None or 1 = one
+    device (the default); 0 = all local devices. Not part of :meth:`fingerprint`, so a
+    resumed run may use another device count. ``max_wall_s`` > 0: stop normally (with
+    outputs) once the run's wall time [s] passes it (0 or None = no limit)."""
 
-    population: int = 32
-    generations: int = 100
-    sigma_init: float = 0.2          # fraction of each range ("reflect"), z units ("sigmoid")
-    bounds: str = "reflect"          # "reflect" | "sigmoid" (see module docstring)
-    strategy: str = "cma"            # "cma" | "sep_cma"
-    restarts: int = 0                # maximum number of restarts
+    population: int = _opt("population")
+    generations: int = _opt("generations")
+    sigma_init: float = _opt("sigma_init")     # fraction of each range ("reflect"), z units ("sigmoid")
+    bounds: str = _opt("bounds")               # "reflect" | "sigmoid" (see module docstring)
+    strategy: str = _opt("strategy")           # "cma" | "sep_cma"
+    restarts: int = _opt("restarts")           # maximum number of restarts
     restart_mode: str = "ipop"       # "ipop" (double population) | "same"
     restart_from: str = "init"       # "init" (initial mean) | "best" | "random" (uniform in box)
     max_population: int | None = None
-    seed: int = 0
+    seed: int = default_of(ConfigSchema, "seed")
     tol_sigma: float = 1e-6
     tol_fun: float = 1e-9
     stall_generations: int | None = None
     init_margin: float = 0.02
     chunk: int | None = None
     target: float | None = None      # stop once best_so_far >= target
-    max_wall_s: float | None = None  # stop (normally, with outputs) once the run's wall time passes this
-    devices: int | None = None       # None/1 = one device; 0 = all local devices; N = N local devices
+    max_wall_s: float | None = _opt("max_wall_s")   # > 0: stop (normally, with outputs) after this wall time
+    devices: int | None = _opt("devices")           # None/1 = one device; 0 = all local devices; N = N local
+
+    @classmethod
+    def from_section(cls, optimizer: OptimizerSection, *, seed: int, chunk: int = 0, **over) -> CMAConfig:
+        """The settings of a config's ``[optimizer]`` section, its ``seed`` and ``sim.chunk``
+        (0 = the whole population at once); ``over`` replaces fields (e.g. ``generations``)."""
+        o = optimizer
+        kw = dict(population=o.population, generations=o.generations, sigma_init=o.sigma_init,
+                  bounds=o.bounds, strategy=o.strategy, restarts=o.restarts, seed=seed,
+                  chunk=chunk or None, devices=o.devices, max_wall_s=o.max_wall_s or None)
+        return cls(**{**kw, **over})
 
     def __post_init__(self):
         if self.strategy not in ("cma", "sep_cma"):

@@ -72,14 +72,16 @@ def checkpoint_start(path, spec: ParamSpec, cfg: CMAConfig) -> RunStart:
 
 def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=None,
               checkpoint_every: int = 10, resume: bool | str = False, callbacks: Sequence[Callback] = (),
-              progress: bool = True, theta0=None, per_candidate: bool = False,
-              mesh: Mesh | None = None) -> CMAResult:
+              progress: bool | Callback = True, theta0=None, per_candidate: bool = False,
+              mesh: Mesh | None = None, best_params: bool = True) -> CMAResult:
     """Run CMA-ES for ``cfg.generations`` generations (one jitted call each).
 
     ``fitness_fn``: see :func:`~mjxgait.search.cmaes.make_generation`. With ``out_dir``, the
     :func:`~mjxgait.search.callbacks.standard_callbacks` write ``history.csv``,
     ``checkpoint.npz`` (every ``checkpoint_every`` generations and at the end),
-    ``best_params.json`` and ``population.npz``; ``progress`` shows a tqdm bar. ``callbacks``
+    ``best_params.json`` (unless ``best_params=False``: a caller that writes its own final
+    choice, as the sweep) and ``population.npz``; ``progress`` shows a tqdm bar (or is the
+    progress callback: :func:`~mjxgait.search.callbacks.standard_callbacks`). ``callbacks``
     are called after those. ``resume=True`` continues from ``out_dir/checkpoint.npz``
     bit-identically to an uninterrupted run (``"auto"``: only if it exists). ``mesh``: see
     :func:`~mjxgait.search.cmaes.make_generation` (default ``cfg.mesh()`` from
@@ -91,7 +93,8 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
     if resume and (out is None or (resume is True and not ckpt.is_file())):
         raise FileNotFoundError(f"resume requested but no checkpoint at {ckpt}")
     start = checkpoint_start(ckpt, spec, cfg) if resume and ckpt.is_file() else fresh_start(spec, cfg, theta0)
-    cbs = standard_callbacks(out, spec, checkpoint_every=checkpoint_every, progress=progress) + list(callbacks)
+    cbs = standard_callbacks(out, spec, checkpoint_every=checkpoint_every, progress=progress,
+                             best_params=best_params) + list(callbacks)
     return drive(fitness_fn, start, cbs, per_candidate=per_candidate, mesh=mesh)
 
 

@@ -4,7 +4,7 @@ A population of B candidates is simulated to the first stage boundary, scored on
 partial trajectory (the configured objective, ``skip_s`` shortened to a quarter of the
 stage), and only the best ``ceil(keep_i B)`` continue, fallen and failed candidates
 ranked last. Their full rollout state (MJX data, sensors, controller state, counters:
-:class:`mjxgait.body.sim._Carry`) is gathered into the smaller fixed-shape batch and advanced to
+the rollout's carry) is gathered into the smaller fixed-shape batch and advanced to
 the next boundary, and so on to the full duration. So a generation costs
 ``sum_i B_i (t_i - t_{i-1})`` simulated seconds instead of ``B T`` (reported per candidate as
 the term ``sim_s``), and fallen candidates are compacted out at every boundary.
@@ -15,6 +15,10 @@ gets ``f0 - 1 - (S - 2 - i) + 0.5 (1 - r / n_i)``, ``r`` its rank among the ``n_
 eliminated there by partial score: below every survivor, below everyone eliminated later,
 ordered within its stage. Failed candidates (non-finite) stay NaN (the optimiser's worst).
 With every ``keep = 1`` the result equals the full evaluation (tested bit for bit).
+
+The search sees only functions: :func:`staged` takes the per-candidate ``start`` /
+``advance`` and the batch ``score`` / ``alive`` callables; the scenario builds them from its
+rollout and objective (:meth:`mjxgait.scenario.experiment.Experiment.staged_score`).
 """
 from __future__ import annotations
 
@@ -23,8 +27,6 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-from mjxgait.body import sim
 
 
 def stage_bounds(stages_s, duration_s: float, record_dt: float) -> tuple[int, ...]:
@@ -50,31 +52,6 @@ def _take(tree, idx):
 
 def _cat(a, b):
     return jax.tree_util.tree_map(lambda x, y: jnp.concatenate([x, y], axis=1), a, b)
-
-
-def staged_score(ex, theta, stages_s, keep):
-    """Fitness (B,) and terms {name: (B,)} of a population ``theta (B, n_free)`` under
-    multi-fidelity evaluation (see module doc). ``ex``: an :class:`~mjxgait.scenario.experiment.
-    Experiment`; extra terms ``sim_s`` (simulated seconds of each candidate) and ``stage``
-    (number of stages it was simulated in). jit-traceable."""
-    P = ex.expand(jnp.asarray(theta, jnp.float32))
-    gm, ctrl, cfg = ex.gm, ex.ctrl, ex.sim_cfg
-    rdt = cfg.record_dt
-    skip0 = float(ex.cfg.objective.skip_s)
-
-    def advance(p, c, n):
-        c, (tr, _, _) = sim.rollout_advance(gm, ctrl, cfg, p, c, n)
-        return c, tr
-
-    def score(carry, traj, n, last):
-        metrics = jax.vmap(lambda c: sim.rollout_metrics(gm, cfg, c))(carry)
-        res = sim.RolloutResult(traj, {}, metrics, None)
-        return ex.score(res, skip_s=None if last else min(skip0, 0.25 * n * rdt))
-
-    return staged(P, start=lambda p: sim.rollout_start(gm, ctrl, cfg, p), advance=advance,
-                  score=score, alive=lambda c: c.alive,
-                  bounds=stage_bounds(stages_s, cfg.duration_s, rdt),
-                  sizes=stage_sizes(P.shape[0], keep), record_dt=rdt)
 
 
 def staged(P, *, start, advance, score, alive, bounds, sizes, record_dt):

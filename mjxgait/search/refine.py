@@ -1,11 +1,11 @@
 """Gradient refinement (optax) of a CMA-ES result through the differentiable rollout.
 
 Works in the smooth sigmoid space of :func:`mjxgait.search.bounds.to_bounded` so the bounds
-hold; see :func:`refine`. :func:`problem_class` and :data:`REFINE_DEFAULTS` are the one
-place where the refinement defaults per problem class live (chosen from the gradient study,
-docs/gradients.md); :func:`refine_settings` resolves a config's ``optimizer.refine_*`` keys
-against them. :func:`random_sign_baseline` is the matched chance baseline the sweep reports
-next to the refinement's gain.
+hold; see :func:`refine`. :data:`REFINE_DEFAULT` is the one place where the refinement default
+lives (chosen from the gradient study, docs/gradients.md); the scenario resolves a config's
+``optimizer.refine_*`` keys against it into plain :class:`RefineSettings`
+(:func:`mjxgait.scenario.runs.refine_settings`). :func:`random_sign_baseline` is the matched
+chance baseline the sweep reports next to the refinement's gain.
 """
 from __future__ import annotations
 
@@ -115,59 +115,30 @@ def refine(score_fn: Callable, theta0, spec: ParamSpec, *, steps: int = 100, lr:
                         np.array(snap_steps), ex[1:])
 
 
-# -- defaults per problem class (from docs/gradients.md) ---------------------------------------
-#: Refinement settings per problem class. ``steps`` Adam steps, ``lr`` Adam step in z units,
-#: ``duration_s`` differentiated horizon [s] (capped at the config's duration), ``n_perturb`` /
-#: ``perturb_scale`` Gaussian smoothing (perturbations per step, scale in z units).
-REFINE_DEFAULTS: dict[str, dict] = {
-    # single_joint@1s: reverse-mode gradients turn between points 1e-3 apart (cosine with the
-    # smoothed reference 0.03 +- 0.42), smoothing blows them up; no estimator's Adam steps
-    # improved the loss: off, and a short horizon if switched on
-    "held": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 0, "perturb_scale": 0.0},
-    # openloop@2s / joint6@2s in the harness: gradients as good as random (cosine 0.006 +- 0.14,
-    # 0.06 +- 0.33), no Adam step beat the random direction; CMA-ES gained most: off
-    "harness": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 0, "perturb_scale": 0.0},
-    # human_walk@0.5s: plain reverse mode is the best-aligned estimator (cosine 0.43 +- 0.03)
-    # and smoothing lowers it, but one Adam step still did not raise the exact fitness: off
-    "contact": {"steps": 0, "lr": 0.02, "duration_s": 0.5, "n_perturb": 0, "perturb_scale": 0.0},
-}
-DEFAULT_PERTURB_SCALE = 0.05   # z units, when refine_perturb > 0 and no scale is given
-#: Config sentinels meaning "the class default": optimizer.refine_steps / refine_perturb = -1,
-#: refine_lr / refine_duration_s / refine_perturb_scale = 0.
-AUTO = {"steps": -1, "lr": 0.0, "duration_s": 0.0, "n_perturb": -1, "perturb_scale": 0.0}
-_KEYS = {"steps": "refine_steps", "lr": "refine_lr", "duration_s": "refine_duration_s",
-         "n_perturb": "refine_perturb", "perturb_scale": "refine_perturb_scale"}
-#: Controller architectures that do not walk: the harness holds the body and one joint swings;
-#: the limp feet at most brush the floor (docs/gallery.md, §5.1), the smoothest rollouts here.
-HELD_ARCHS = ("single_joint",)
+# -- settings (resolved by the scenario from its config) --------------------------------------
+class RefineSettings(NamedTuple):
+    """Plain settings of one refinement: ``steps`` Adam steps, ``lr`` Adam step in z units,
+    ``duration_s`` differentiated horizon [s], ``n_perturb`` / ``perturb_scale`` Gaussian
+    smoothing (perturbations per step, scale in z units), ``clip`` global gradient-norm clip."""
+
+    steps: int
+    lr: float
+    duration_s: float
+    n_perturb: int
+    perturb_scale: float
+    clip: float = 1.0
 
 
-def problem_class(cfg: dict) -> str:
-    """The refinement class of a resolved config: ``"held"`` (a controller that does not
-    walk, in the harness: :data:`HELD_ARCHS`), ``"harness"`` (walking in the harness: foot
-    contacts, part of the weight on the harness) or ``"contact"`` (harness-free: the feet
-    carry the body through every contact)."""
-    if not cfg.harness.enabled:
-        return "contact"
-    return "held" if cfg.controller.arch in HELD_ARCHS else "harness"
-
-
-def refine_settings(cfg: dict) -> dict:
-    """Effective refinement settings of a config: each ``optimizer.refine_*`` key, or the
-    :data:`REFINE_DEFAULTS` of :func:`problem_class` where the key holds its :data:`AUTO`
-    sentinel. Returns ``{"class", "steps", "lr", "duration_s" (capped at duration_s),
-    "n_perturb", "perturb_scale", "clip"}``."""
-    o = cfg.optimizer
-    cls = problem_class(cfg)
-    out = {"class": cls}
-    for k, key in _KEYS.items():
-        v = getattr(o, key)
-        out[k] = REFINE_DEFAULTS[cls][k] if v == AUTO[k] else v
-    out["duration_s"] = min(float(out["duration_s"]), float(cfg.duration_s))
-    if out["n_perturb"] > 0 and out["perturb_scale"] <= 0:
-        out["perturb_scale"] = DEFAULT_PERTURB_SCALE
-    out["clip"] = o.refine_clip
-    return out
+#: The refinement default of every problem class (docs/gradients.md): off, with a short
+#: horizon if switched on. The evidence per class: held (single_joint@1s): reverse-mode
+#: gradients turn between points 1e-3 apart (cosine with the smoothed reference 0.03 +- 0.42),
+#: smoothing blows them up, no estimator's Adam steps improved the loss; harness (openloop@2s,
+#: joint6@2s): gradients as good as random (cosine 0.006 +- 0.14, 0.06 +- 0.33), no Adam step
+#: beat the random direction, CMA-ES gained most; contact (human_walk@0.5s): plain reverse mode
+#: is the best-aligned estimator (cosine 0.43 +- 0.03) and smoothing lowers it, but one Adam
+#: step still did not raise the exact fitness. One default until a class differs.
+REFINE_DEFAULT = RefineSettings(steps=0, lr=0.02, duration_s=0.5, n_perturb=0, perturb_scale=0.0)
+DEFAULT_PERTURB_SCALE = 0.05   # z units, when n_perturb > 0 and no scale is given
 
 
 def random_sign_baseline(exact_fn: Callable, theta0, spec: ParamSpec, n: int, step: float,

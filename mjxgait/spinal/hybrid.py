@@ -1,4 +1,5 @@
-"""CPG network + reflex controller, merged per muscle (thesis §5.4 / §5.5).
+"""CPG network + reflex controller, merged per muscle (thesis §5.4 / §5.5): the one place
+where the two excitations meet.
 
 The thesis walks its phase-targeted network without the harness by adding the reflex
 balance controller and merging the two excitations muscle by muscle:
@@ -6,13 +7,14 @@ balance controller and merging the two excitations muscle by muscle:
     u = max(u_CPG, sens_sens * u_reflex)          (thesis §5.4, Fig. 5.26; §5.5)
 
 where ``sens_sens`` is the MLR's sensory-sensitivity signal (:mod:`mjxgait.spinal.mlr`).
-:class:`HybridController` applies that rule to any CPG controller of
-:mod:`mjxgait.spinal.network` built without its own reflexes and any reflex controller with the
-controller interface (``spec``, ``dt``, ``init(p)``, ``step(p, state, sensors, t) ->
-(state, u (18,), aux)``), e.g. :class:`mjxgait.spinal.reflex.ReflexController` or the gait reflex
-controller. Its parameter vector is the CPG spec followed by the reflex spec (names
-``reflex.*``); each part reads its entries by name (index arrays built once from the
-names), so reordering the specs changes nothing.
+:class:`HybridController` applies that rule to any CPG network of
+:mod:`mjxgait.spinal.network` and any reflex controller with the controller interface
+(``spec``, ``dt``, ``init(p)``, ``step(p, state, sensors, t) -> (state, u (18,), aux)``):
+the balance reflexes :class:`mjxgait.spinal.reflex.ReflexController` (``phase4``, and the
+option ``reflex = true`` of the other networks) or the gait reflexes (``muscle8_reflex``).
+Its parameter vector is the CPG spec followed by the reflex spec (names ``reflex.*``); each
+part reads its entries by name (index arrays built once from the names), so reordering the
+specs changes nothing.
 
 State: ``{"cpg": cpg state, "reflex": reflex state}``. aux: the CPG's aux plus
 ``u_reflex`` (18,) and the reflex aux under ``reflex.<key>``.
@@ -20,13 +22,18 @@ State: ``{"cpg": cpg state, "reflex": reflex state}``. aux: the CPG's aux plus
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 import jax.numpy as jnp
 import numpy as np
 
+from mjxgait.core.errors import ConfigError
 from mjxgait.core.params import ParamSpec
 from mjxgait.spinal.controller import ControllerBase
+from mjxgait.spinal.cpg_networks import NetworkDef, muscle8
+from mjxgait.spinal.network import make_network
+from mjxgait.spinal.reflex import DEFAULT_DELAYS, ReflexController, reflex_spec
+from mjxgait.spinal.reflex_gait import make_from_options
 
 MERGES = ("max", "sum")
 GATES = ("none", "stance")
@@ -45,7 +52,7 @@ def mlr_drive(theta_mlr):
 
 @dataclass(frozen=True)
 class HybridController(ControllerBase):
-    """cpg: a :class:`mjxgait.spinal.network.SpinalController` (no reflex of its own); reflex: a
+    """cpg: a :class:`mjxgait.spinal.network.SpinalController`; reflex: a
     reflex controller whose spec names start with ``reflex.``; merge: "max" (thesis) or
     "sum" (u = clip(u_CPG + sens_sens u_reflex, 0, 1), an option for comparison); gate:
     "none" or "stance" (each leg's reflex excitation times that leg's stance signal
@@ -70,8 +77,6 @@ class HybridController(ControllerBase):
             raise ValueError(f"gate must be one of {GATES}, got {self.gate!r}")
         if self.mlr_gate not in MLR_GATES:
             raise ValueError(f"mlr_gate must be one of {MLR_GATES}, got {self.mlr_gate!r}")
-        if getattr(self.cpg, "reflex_prefix", None):
-            raise ValueError("the CPG controller of a hybrid must be built with reflex=False")
         if abs(self.cpg.dt - self.reflex.dt) > 1e-12:
             raise ValueError(f"control ticks differ: cpg {self.cpg.dt} s, reflex {self.reflex.dt} s")
         bad = [n for n in self.reflex.spec.names if not n.startswith("reflex.")]
@@ -147,27 +152,53 @@ class HybridController(ControllerBase):
         return {"cpg": cs, "reflex": rs}, u, aux
 
 
-def make_muscle8_reflex(opts: dict, dt: float, mlr, sigma_s=None, gm=None) -> HybridController:
+def network_factory(make_def: Callable[[], NetworkDef], reflex: bool = False):
+    """Registry factory of a CPG network architecture (``make_def``: a definition of
+    :mod:`mjxgait.spinal.cpg_networks`). Options: ``coupling``, ``learn`` (see
+    :func:`mjxgait.spinal.network.make_network`); ``reflex`` (bool, default the argument
+    ``reflex``: true for phase4, §5.4): merge the §5.5 reflex balance controller (parameters
+    ``reflex.*`` after the network's, SNG slope in the model's body weights) as
+    u = max(u_CPG, sens_sens u_reflex); ``reflex_delays``: joint -> loop delay [s] pairs, None
+    (no delay) or "default" (hip 5, knee 10, ankle 20 ms)."""
+    def factory(opts: dict, ctx) -> ControllerBase:
+        opts = dict(opts)
+        net = make_def()
+        with_reflex = opts.pop("reflex", reflex)
+        delays = opts.pop("reflex_delays", "default")
+        if with_reflex and net.right_only:
+            raise ConfigError(f"controller.options for {net.name}: {net.name} has no reflex controller")
+        body = ctx.needs_body(net.name) if with_reflex else None
+        try:
+            cpg = make_network(net, dt=ctx.dt, mlr=ctx.mlr, sigma_s=ctx.sigma_s, **opts)
+            if not with_reflex:
+                return cpg
+            delays = DEFAULT_DELAYS if delays == "default" else delays
+            rc = ReflexController(spec=reflex_spec("reflex", body_weight=body.body_weight), dt=ctx.dt,
+                                  delays=tuple(dict(delays).items()) if delays else None)
+            return HybridController(cpg, rc)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"controller.options for {net.name}: {e}") from None
+    return factory
+
+
+def make_muscle8_reflex(opts: dict, ctx) -> HybridController:
     """``controller.arch = "muscle8_reflex"``: the thesis 8-CPG network (§5.3) plus the gait
     reflex controller (:mod:`mjxgait.spinal.reflex_gait`, parameters ``reflex.*``). Options:
     ``variant`` ("gh2010" | "sg2015"), ``gate`` (default "stance"), ``merge`` (default
-    "max", §5.4), ``mlr_gate`` (default "none", :data:`MLR_GATES`), ``delays`` (bool); the rest go to :func:`mjxgait.spinal.network.make_controller`."""
-    from mjxgait.spinal.network import make_controller
-    from mjxgait.spinal.reflex_gait import make_from_options
+    "max", §5.4), ``mlr_gate`` (default "none", :data:`MLR_GATES`), ``delays`` (bool); the rest
+    go to :func:`mjxgait.spinal.network.make_network`."""
     opts = dict(opts)
     gate, merge = opts.pop("gate", "stance"), opts.pop("merge", "max")
     mlr_gate = opts.pop("mlr_gate", "none")
     ropts = {k: opts.pop(k) for k in ("variant", "delays") if k in opts}
-    rc = make_from_options(ropts, dt, gm)            # parameters named reflex.*
-    cpg = make_controller("muscle8", dt=dt, mlr=mlr, sigma_s=sigma_s, reflex=False, **opts)
+    rc = make_from_options(ropts, ctx.dt, ctx.needs_body("muscle8_reflex"))   # parameters reflex.*
+    cpg = make_network(muscle8(), dt=ctx.dt, mlr=ctx.mlr, sigma_s=ctx.sigma_s, **opts)
     return HybridController(cpg, rc, merge=merge, gate=gate, mlr_gate=mlr_gate)
 
 
 def from_config(opts: dict, ctx) -> HybridController:
     """Registry factory (``controller.arch = "muscle8_reflex"``), see :func:`make_muscle8_reflex`."""
-    from mjxgait.core.errors import ConfigError
-    mlr = ctx.mlr()
     try:
-        return make_muscle8_reflex(opts, ctx.dt, mlr, ctx.sigma_s, ctx.gm)
+        return make_muscle8_reflex(opts, ctx)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"controller.options for muscle8_reflex: {e}") from None

@@ -9,18 +9,13 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mjxgait.body.model import body_facts
 from mjxgait.core.types import MUSCLES_PER_LEG, N_MUSCLES, Sensors
 from mjxgait.spinal.reflex import GROUP_INDEX
 
-#: gait2d (H0918) femur -> tibia and tibia -> calcn (ankle) offsets [m] read from
-#: models/gait2d.xml (0.396, 0.43); experiment.py passes the loaded model's
-#: (:attr:`mjxgait.body.model.GaitModel.segment_lengths`).
-THIGH_LENGTH, SHANK_LENGTH = body_facts().thigh, body_facts().shank
 
-
-def leg_angle(hip, knee, trunk, thigh: float = THIGH_LENGTH, shank: float = SHANK_LENGTH):
-    """World leg angle alpha [rad] of the hip->ankle axis to the forward horizontal.
+def leg_angle(hip, knee, trunk, thigh: float, shank: float):
+    """World leg angle alpha [rad] of the hip->ankle axis to the forward horizontal; thigh
+    and shank [m]: the model's segment lengths (:class:`mjxgait.body.model.BodyFacts`).
 
     Thigh forward angle from the downward vertical = hip - trunk (trunk lean forward > 0 tilts
     the pelvis and so the thigh backward); shank = thigh + knee (knee < 0 flexed).

@@ -49,14 +49,13 @@ FB -> TA), an approximation of Song & Geyer's separate sensor delays. ``delays=N
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxgait.body.model import body_facts
 from mjxgait.core.errors import ConfigError
 from mjxgait.core.params import Param, ParamSpec
 from mjxgait.core.types import MUSCLES_PER_LEG, N_MUSCLES, Sensors
@@ -143,19 +142,19 @@ _KEY_INDEX = {k: i for i, k in enumerate(PARAM_KEYS)}
 STANDING_TA_LENGTH_MAX = 50.0
 
 
-def reflex_spec(prefix: str = "reflex", ta_length_max: float | None = None,
-                body_weight: float | None = None) -> ParamSpec:
+def reflex_spec(prefix: str = "reflex", ta_length_max: float | None = None, *,
+                body_weight: float) -> ParamSpec:
     """All reflex parameters, named ``{prefix}.{key}`` in :data:`PARAM_KEYS` order.
 
     The full vector of this spec (``n_all`` = len(PARAM_KEYS)) in that order is what
     :func:`reflex_excitation` reads; a larger spec gathers it by name
     (``spec.view(p).vector([f"{prefix}.{k}" for k in PARAM_KEYS])``).
     ``ta_length_max``: replaces the upper bound of ``m5.ta_length`` (default: the table's).
-    ``body_weight`` [N]: converts the Table B.2 SNG slope (0.03/N) to body weights; default
-    the gait2d model's (:func:`mjxgait.body.model.body_facts`, 731.15 N).
+    ``body_weight`` [N]: the model's (:class:`mjxgait.body.model.BodyFacts`); converts the
+    Table B.2 SNG slope (0.03/N) to body weights (gait2d: 731.15 N -> 21.93 /BW).
     """
     pre = f"{prefix}." if prefix else ""
-    bw = body_facts().body_weight if body_weight is None else float(body_weight)
+    bw = float(body_weight)
     rows = [(k, SNG_ALPHA_PER_N * bw if d is None else d, lo,
              ta_length_max if (k == "m5.ta_length" and ta_length_max) else hi, fr, doc)
             for k, d, lo, hi, fr, doc in _TABLE]
@@ -283,22 +282,18 @@ def reflex_excitation(p, state: ReflexState, sensors: Sensors, stance=None,
     return ReflexState(buf), u, aux
 
 
-def _standing_spec() -> ParamSpec:
-    return reflex_spec(ta_length_max=STANDING_TA_LENGTH_MAX)
-
-
 @dataclass(frozen=True)
 class ReflexController(ControllerBase):
     """Reflexes alone driving the body (thesis §5.5 standing balance); a
     :class:`~mjxgait.core.controller.Controller`.
 
-    spec: :func:`reflex_spec` (``prefix``; default with ``ta_length_max =``
+    spec: :func:`reflex_spec` (any ``prefix``; for standing with ``ta_length_max =``
     :data:`STANDING_TA_LENGTH_MAX`), in any order (read by name); dt: control tick [s];
     delays: joint -> loop delay [s] as a tuple of pairs (hashable) or None for no delay.
     aux: see :func:`reflex_drive`.
     """
 
-    spec: ParamSpec = field(default_factory=_standing_spec)
+    spec: ParamSpec
     dt: float = 0.005
     delays: tuple[tuple[str, float], ...] | None = tuple(DEFAULT_DELAYS.items())
 
@@ -329,11 +324,11 @@ class ReflexController(ControllerBase):
 
 def from_config(opts: dict, ctx) -> ReflexController:
     """Registry factory (``controller.arch = "reflex"``): option ``delays`` (bool, default
-    true); the SNG slope in body weights of the loaded model when ``ctx.gm`` is given."""
+    true); the SNG slope in body weights of the model (``ctx.body``)."""
     opts = dict(opts)
     delays = opts.pop("delays", True)
     if opts:
         raise ConfigError(f"controller.options: reflex takes only 'delays', got {sorted(opts)}")
-    bw = None if ctx.gm is None else ctx.gm.body_weight
+    bw = ctx.needs_body("reflex").body_weight
     return ReflexController(spec=reflex_spec(ta_length_max=STANDING_TA_LENGTH_MAX, body_weight=bw),
                             dt=ctx.dt, delays=tuple(DEFAULT_DELAYS.items()) if delays else None)

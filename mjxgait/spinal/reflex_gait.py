@@ -26,13 +26,14 @@ ControllerGH2010.scone and Geyer's ControlParams.m):
   u = clip(S0 + S, 0, 1), RF and BFSH (absent from GH2010) at their pre-stimulation.
 
 Leg angle alpha (GH/SG convention: angle of the hip->ankle axis to the forward horizontal,
-pi/2 = vertical, < pi/2 = foot in front) from trunk lean, hip and knee angles and the thigh and
-shank lengths (:func:`leg_angle`, exact two-segment geometry; Song's code uses the equal-segment
-approximation hip - knee/2). "Behind" = larger alpha (osim-rl's swing-leg selection).
+pi/2 = vertical, < pi/2 = foot in front) from trunk lean, hip and knee angles and the model's
+thigh and shank lengths (:func:`mjxgait.spinal.leg.leg_angle`, exact two-segment geometry;
+Song's code uses the equal-segment approximation hip - knee/2). "Behind" = larger alpha
+(osim-rl's swing-leg selection).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import jax
@@ -44,7 +45,7 @@ from mjxgait.spinal.controller import ControllerBase
 from mjxgait.spinal.reflex import (DEFAULT_DELAYS, GROUP_INDEX, delay_buffer, delay_push, delay_ticks,
                      smooth_stance)
 from mjxgait.core.types import MUSCLES_PER_LEG, Sensors
-from mjxgait.spinal.leg import SHANK_LENGTH, THIGH_LENGTH, by_group as _by_group, behind, leg_angle, leg_angles  # noqa: F401
+from mjxgait.spinal.leg import by_group as _by_group, behind, leg_angles
 
 VARIANTS = ("gh2010", "sg2015")
 GROUPS = tuple(GROUP_INDEX)            # HFL GLU HAM RF VAS SOL TA GAS BFSH
@@ -170,16 +171,17 @@ class GaitReflexController(ControllerBase):
 
     variant: "gh2010" | "sg2015"; spec: :func:`reflex_gait_spec` of that variant (default;
     any order, read by name);
-    dt: control tick [s]; delays: joint -> loop delay [s] pairs or None; thigh/shank: segment
-    lengths [m] for the leg angle (experiment.py passes the model's).
+    dt: control tick [s]; delays: joint -> loop delay [s] pairs or None; thigh/shank
+    (keyword-only, required): the model's segment lengths [m] for the leg angle
+    (:class:`mjxgait.body.model.BodyFacts`).
     """
 
     variant: str = "gh2010"
     spec: ParamSpec | None = None
     dt: float = 0.005
     delays: tuple[tuple[str, float], ...] | None = tuple(DEFAULT_DELAYS.items())
-    thigh: float = THIGH_LENGTH
-    shank: float = SHANK_LENGTH
+    thigh: float = field(kw_only=True)
+    shank: float = field(kw_only=True)
 
     def __post_init__(self):
         ref = reflex_gait_spec(self.variant)
@@ -228,9 +230,10 @@ class GaitReflexController(ControllerBase):
         return GaitReflexState(buf, contact, theta_to, phase), u, aux
 
 
-def make_from_options(opts: dict, dt: float, gm=None) -> GaitReflexController:
+def make_from_options(opts: dict, dt: float, body) -> GaitReflexController:
     """Controller from ``controller.options`` {variant: "gh2010"|"sg2015", delays: bool};
-    segment lengths from ``gm`` (a GaitModel) when given. Bad options -> ConfigError."""
+    segment lengths from ``body`` (the model's :class:`mjxgait.body.model.BodyFacts`). Bad
+    options -> ConfigError."""
     opts = dict(opts)
     variant = opts.pop("variant", "gh2010")
     delays = opts.pop("delays", True)
@@ -240,11 +243,10 @@ def make_from_options(opts: dict, dt: float, gm=None) -> GaitReflexController:
         raise ConfigError(f"controller.options.variant must be one of {VARIANTS}, got {variant!r}")
     if not isinstance(delays, bool):
         raise ConfigError(f"controller.options.delays must be true/false, got {delays!r}")
-    thigh, shank = gm.segment_lengths if gm is not None else (THIGH_LENGTH, SHANK_LENGTH)
-    return GaitReflexController(variant=variant, dt=dt, thigh=thigh, shank=shank,
+    return GaitReflexController(variant=variant, dt=dt, thigh=body.thigh, shank=body.shank,
                                 delays=tuple(DEFAULT_DELAYS.items()) if delays else None)
 
 
 def from_config(opts: dict, ctx) -> GaitReflexController:
     """Registry factory (``controller.arch = "reflex_gait"``), see :func:`make_from_options`."""
-    return make_from_options(opts, ctx.dt, ctx.gm)
+    return make_from_options(opts, ctx.dt, ctx.needs_body("reflex_gait"))

@@ -5,44 +5,7 @@ signature "GH2010v7", Geyer & Herr 2010 in SCONE's reflex vocabulary). Both legs
 every parameter. Muscles are found by name through a map, so any muscle set that has the
 seven SCONE targets works (H0914: 7 per leg; gait2d/H0918: 9 per leg).
 
-Sources. [S] = opensim-org/SCONE at commit 02840feee25d4a243beb3977c35bb144e49b4f64
-(2019-04-18). That commit moved the case to
-``resources/unittestdata/simulation_test/f0914m.GH2010v7.S10CW.D10/``. The case files are
-the same blobs there as at 83d81e6cfcab (2020-06-16), the last commit before 76dcc645
-removed them; that later commit is the one the h0914 converter cites. File paths are under
-``src/sconelib/scone/`` unless they say otherwise; ``:n`` is a line number at [S].
-[spot] = tgeijten/spot at 6f7263999de2638eda3070df5fefb646cd1955e1 (SCONE's
-``submodules/spot`` at [S]). [C] = the case's config.scone. Up to 83d81e6 and at HEAD
-(6c8e8e3e, 2021) these equations are the same for [C]. Two things change. The thresholds
-move into LegState. The rectification of a MuscleReflex term moves from [K (S - S0)]+
-to K [S - S0]+ (MuscleReflex.h at 83d81e6); that matters only for a negative gain on a
-term with allow_neg = 0, which [C] does not have (its MuscleReflexes have no KV).
-
-Gait state of leg i, with c = the other leg (controllers/GaitStateController.cpp):
-  load_i = |F_contact,i| / BW            (model/Leg.cpp:71 GetLoad, model/Sensors.h:115)
-  ST_i = load_i > stance_load_threshold  (GaitStateController.cpp:139; leg_load_sensor_delay
-                                          = 0 in [C], so no delay)
-  SW_i = load_i <= swing_load_threshold  (:140; swing_load_threshold defaults to
-                                          stance_load_threshold, :48)
-  x_i = x(foot body COM) - x(pelvis COM) (:141; foot = femur.child(0).child(0) = talus,
-                                          sconeopensim3/ModelOpenSim3.cpp:302-310; base =
-                                          the femur's parent, model/Leg.h:27)
-  LS_i = x_i < l * late_stance_threshold;  LO_i = x_i < l * liftoff_threshold;
-  LD_i = x_i > l * landing_threshold       (:143-145; defaults 0, -1, 0 at :49-51;
-                                          l = leg length, model/Leg.cpp:59 MeasureLength)
-  B_i = ST_c and x_i < x_c               ("the other leg is loaded and ahead")
-  Unknown     -> ST_i ? (B_i ? Liftoff : LS_i ? LateStance : EarlyStance)
-                      : (LD_i ? Landing : Swing)                          (:157-173)
-  EarlyStance -> Liftoff if B_i, else LateStance if LS_i                  (:175-182)
-  LateStance  -> Liftoff if B_i or LO_i                                   (:184-191)
-  Liftoff     -> Swing if SW_i                                            (:193-197)
-  Swing       -> EarlyStance if ST_i and x_i > x_c; Landing if not ST_i and LD_i (:199-206)
-  Landing     -> EarlyStance if ST_i                                      (:208-212)
-Each ConditionalController is active while its leg's state is in its ``states``
-(:226-241). There is one per leg, under the same parameter prefix
-"S" + bitset<5>.to_string() + "." (:74-97). Bit k is state k and the string starts at
-Landing, so S00011 = EarlyStance + LateStance. This sharing is what makes the legs
-symmetric.
+Sources [S], [spot], [C]: :mod:`mjxgait.spinal.scone_table`.
 
 Reflexes. Each active reflex adds its output u to its target's excitation. Reflex.cpp:40-45
 clamps u to [min_control_value, max_control_value], which are +-inf by default. The
@@ -64,29 +27,10 @@ first frame is used (core/Storage.h:184-188).
   DofReflex (DofReflex.cpp:57-78):
     u = C0 + KP (P0 - q(t - d)) + KV (V0 - dq(t - d))
     (condition = 0, allow_neg_* = 1, filter_cutoff_frequency = 0 in [C]: no filter)
-Parameter names (Reflex.cpp:46-57 GetParName, MuscleReflex.cpp:27-28, DofReflex.cpp:28-29,
-ConditionalMuscleReflex.cpp:26; [spot] spot/par_io.cpp:30-41, spot/par_tools.h:7-23):
-  "S<mask>." + target ["-" + source] + "." + key. The condition bound is named
-  "S<mask>." + target ["-" + source] + "-" + dof + ".pos_max".
-  Only a value written ``~mean<lo,hi>`` is an optimised parameter. A plain number such as
-  ``P0 = -0.105`` in stance, or the delays, is a constant ([spot] par_io.cpp:38-40). A key
-  the config does not give keeps its default and is no parameter (par_tools.h:22).
-
-This module's spec is ``scone.`` + the SCONE name, one to one (:func:`par_name`). It has
-SCONE's 29 free parameters of [C], the 29 controller lines of 2846_0.518_0.517.par, plus 6
-constants as fixed entries: the three stance P0 = -0.105 and the three sagittal thresholds.
-The seven ``<dof>.offset`` lines of a .par belong to the initial state
-(ModelOpenSim3.cpp:204-216), not to this controller (:mod:`mjxgait.core.par_file`).
 
 Where this body differs from SCONE's, these are the choices:
-  - load_i = (heel + toe vertical force) / BW (:class:`~mjxgait.core.types.Sensors`), not the
-    norm of the 3-D contact force: horizontal friction is left out.
-  - x_i comes from planar kinematics (:func:`sagittal_positions`): the hip offset from the
-    pelvis COM, the knee offset in the femur and the ankle offset in the tibia, each
-    rotated by its segment's angle (pelvis -lean, thigh hip - lean, shank + knee). The
-    offsets are those of the loaded model (:func:`model_geometry`). The foot COM is the
-    ankle (H0914 talus mass_center 0 0 0). A knee translation that changes with the angle,
-    as OpenSim's knee has, is not modelled.
+  - leg load and the sagittal foot position: :mod:`mjxgait.spinal.scone_states`; the joint
+    offsets are the model's (:class:`mjxgait.body.model.BodyFacts`, passed by the builder).
   - pelvis_tilt = -trunk_angle and its rate = -trunk_angvel (the torso is welded; the
     Human0914 "back" joint is a WeldJoint). hip_flexion, knee_angle and ankle_angle are
     joint_angle / joint_vel.
@@ -100,8 +44,10 @@ Where this body differs from SCONE's, these are the choices:
     min_control 0 and max_control 1). Muscles that no reflex targets get 0.
   - The state is Unknown at t = 0 and is resolved on the first tick, as SCONE's first update
     resolves it.
+
 Reused from :mod:`mjxgait.spinal.reflex`: :func:`~mjxgait.spinal.reflex.delay_buffer`.
-Reused from :mod:`mjxgait.spinal.leg`: the leg geometry convention and segment lengths.
+The gait-state machine: :mod:`mjxgait.spinal.scone_states`; the case's reflex table and
+parameter names: :mod:`mjxgait.spinal.scone_table`.
 Not reused: reflex_gait's GH2010. That version has a smooth stance, output delays, the
 theta_TO swing lean, rectified length terms and the k_phi knee reflex. SCONE's version
 wins, as described above.
@@ -109,7 +55,7 @@ wins, as described above.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import jax
@@ -117,233 +63,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxgait.core.errors import ConfigError
-from mjxgait.core.params import Param, ParamSpec
+from mjxgait.core.params import ParamSpec
 from mjxgait.core.types import JOINTS_PER_LEG, MUSCLES_PER_LEG, Sensors
 from mjxgait.spinal.controller import ControllerBase
-from mjxgait.spinal.leg import SHANK_LENGTH, THIGH_LENGTH
 from mjxgait.spinal.reflex import delay_buffer
-
-SCONE_COMMIT = "02840feee25d4a243beb3977c35bb144e49b4f64"
-CASE = "f0914m.GH2010v7.S10CW.D10"
-PREFIX = "scone"
-
-STATES: tuple[str, ...] = ("EarlyStance", "LateStance", "Liftoff", "Swing", "Landing")
-UNKNOWN, EARLY, LATE, LIFTOFF, SWING, LANDING = -1, 0, 1, 2, 3, 4
-
-#: Human0914.osim: hip_r location_in_parent (-0.0707 -0.0661) minus pelvis mass_center
-#: (-0.0707 0) [m], (forward, up) in the pelvis frame; gait2d (H0918) has the same.
-HIP_FROM_PELVIS_COM: tuple[float, float] = (0.0, -0.0661)
-#: knee in the femur frame and ankle in the tibia frame (forward, up) [m]: gait2d's body
-#: offsets (tibia_r 0 0 -0.396, calcn_r 0 0 -0.43); a loaded model gives its own
-#: (:func:`model_geometry`).
-KNEE_IN_FEMUR: tuple[float, float] = (0.0, -THIGH_LENGTH)
-ANKLE_IN_TIBIA: tuple[float, float] = (0.0, -SHANK_LENGTH)
+from mjxgait.spinal.scone_states import LIFTOFF, STATES, UNKNOWN, leg_load, sagittal_positions, update_leg_states
+from mjxgait.spinal.scone_table import (COND_DEFAULTS, DOF_DEFAULTS, GH2010V7, MUSCLE_DEFAULTS, SCONE_MUSCLES,
+                                        Reflex, scone_gait_spec, spec_name)
 
 #: SCONE dof names (sided ones without the side) -> index in our joint order per leg.
 DOF_JOINT: dict[str, int] = {"hip_flexion": JOINTS_PER_LEG.index("hip"),
                              "knee_angle": JOINTS_PER_LEG.index("knee"),
                              "ankle_angle": JOINTS_PER_LEG.index("ankle")}
-MUSCLE_KEYS = ("KL", "L0", "KV", "V0", "KF", "F0", "C0")
-MUSCLE_DEFAULTS = {"KL": 0.0, "L0": 1.0, "KV": 0.0, "V0": 0.0, "KF": 0.0, "F0": 0.0, "C0": 0.0}
-COND_KEYS = ("pos_max", "pos_min")
-COND_DEFAULTS = {"pos_max": 1e12, "pos_min": -1e12}           # ConditionalMuscleReflex.cpp:27-28
-DOF_KEYS = ("P0", "KP", "V0", "KV", "C0")
-DOF_DEFAULTS = {"P0": 0.0, "KP": 0.0, "V0": 0.0, "KV": 0.0, "C0": 0.0}
-
-
-@dataclass(frozen=True)
-class Reflex:
-    """One ``Reflex { ... }`` block of a SCONE ReflexController inside a
-    ConditionalController.
-
-    kind: "MuscleReflex" | "ConditionalMuscleReflex" | "DofReflex"; states: the
-    ConditionalController's ``states`` string; target: muscle without side; source: muscle
-    (Muscle*) or dof (DofReflex), "" = the target, "_o" suffix = the other leg; delay [s];
-    par: (key, SCONE value string) pairs, "~mean<lo,hi>" = free, a number = a constant;
-    dof: the condition dof of a ConditionalMuscleReflex (without side).
-    """
-
-    kind: str
-    states: str
-    target: str
-    source: str = ""
-    delay: float = 0.0
-    par: tuple[tuple[str, str], ...] = ()
-    dof: str = ""
-
-    @property
-    def group(self) -> str:
-        """The parameter prefix "S<mask>" of this reflex's ConditionalController."""
-        return state_mask_name(self.states)
-
-    @property
-    def par_base(self) -> str:
-        """GetParName: target, or target-source (Reflex.cpp:52-57)."""
-        src = self.source or self.target
-        return self.target if src == self.target else f"{self.target}-{src}"
-
-    def key_name(self, key: str) -> str:
-        """Full SCONE parameter name of ``key`` (condition bounds get "-<dof>")."""
-        base = f"{self.par_base}-{self.dof}" if key in COND_KEYS else self.par_base
-        return f"{self.group}.{base}.{key}"
-
-
-def state_mask_name(states: str) -> str:
-    """"S" + std::bitset<5>::to_string() of the named states (GaitStateController.cpp:79-95):
-    bit k = STATES[k], printed from Landing down to EarlyStance."""
-    bits = ["1" if s in states.split() else "0" for s in STATES]
-    if "1" not in bits:
-        raise ValueError(f"no gait state in {states!r}; known: {STATES}")
-    return "S" + "".join(reversed(bits))
-
-
-def parse_scone_value(text: str) -> tuple[float, float, float, bool]:
-    """(mean, lower, upper, free) of a SCONE value: "~mean<lo,hi>" (also [..] or (..)) is a
-    free parameter ([spot] par_info.cpp: "~" then the value as mean); a plain number is a
-    constant, bounds [min(-1, v), max(1, v)] (for our ParamSpec only)."""
-    s = text.strip()
-    if not s.startswith("~"):
-        v = float(s)
-        return v, min(-1.0, v), max(1.0, v), False
-    body = s[1:]
-    lo, hi = -1e12, 1e12
-    for o, c in (("<", ">"), ("[", "]"), ("(", ")")):
-        if o in body:
-            body, rng = body.split(o, 1)
-            lo, hi = (float(x) for x in rng.rstrip(c).split(","))
-    return float(body), lo, hi, True
-
-
-# -- the case's config.scone, as data ----------------------------------------------------------
-#: [C] Controller { type = GaitStateController stance_load_threshold = ~0.1<0.001,1>
-#: leg_load_sensor_delay = 0 } (the thresholds not in [C] are SCONE's defaults, constants).
-GAIT_STATE_PAR: tuple[tuple[str, str], ...] = (
-    ("stance_load_threshold", "~0.1<0.001,1>"),
-    ("landing_threshold", "0.0"),
-    ("late_stance_threshold", "0.0"),
-    ("liftoff_threshold", "-1.0"),
-)
-_ALL = "EarlyStance LateStance Liftoff Swing Landing"
-_ST = "EarlyStance LateStance"
-_SW = "Swing Landing"
-_K = "<-10,10>"
-#: [C] ConditionalControllers, in file order (tib_ant 20 ms, vasti 10 ms, hip 5 ms).
-GH2010V7: tuple[Reflex, ...] = (
-    Reflex("MuscleReflex", _ALL, "tib_ant", delay=0.020, par=(("KL", "~1.1" + _K), ("L0", "~0.71<0,2>"))),
-    Reflex("MuscleReflex", _ALL, "tib_ant", "soleus", 0.020, (("KF", "~-0.3" + _K),)),
-    Reflex("MuscleReflex", "EarlyStance LateStance Liftoff", "soleus", delay=0.020, par=(("KF", "~1.2" + _K),)),
-    Reflex("MuscleReflex", "EarlyStance LateStance Liftoff", "gastroc", delay=0.020, par=(("KF", "~1.1" + _K),)),
-    Reflex("ConditionalMuscleReflex", _ST, "vasti", delay=0.010, dof="knee_angle",
-           par=(("KF", "~1.15" + _K), ("C0", "~0.09<-1,1>"), ("pos_max", "~-0.175<-1,0>"))),
-    Reflex("DofReflex", _ST, "hamstrings", "pelvis_tilt", 0.005,
-           (("KP", "~1.91" + _K), ("KV", "~0.25" + _K), ("P0", "-0.105"), ("C0", "~0.05<-1,1>"))),
-    Reflex("DofReflex", _ST, "glut_max", "pelvis_tilt", 0.005,
-           (("KP", "~1.91" + _K), ("KV", "~0.25" + _K), ("P0", "-0.105"), ("C0", "~0.05<-1,1>"))),
-    Reflex("DofReflex", _ST, "iliopsoas", "pelvis_tilt", 0.005,
-           (("KP", "~-1.91" + _K), ("KV", "~-0.25" + _K), ("P0", "-0.105"), ("C0", "~0.05<-1,1>"))),
-    Reflex("MuscleReflex", "Liftoff", "iliopsoas", delay=0.005, par=(("C0", "~0.25<-1,1>"),)),
-    Reflex("MuscleReflex", "Liftoff", "glut_max", delay=0.005, par=(("C0", "~-0.25<-1,1>"),)),
-    Reflex("MuscleReflex", _SW, "iliopsoas", delay=0.005, par=(("KL", "~0.35" + _K), ("L0", "~0.6<0,2>"))),
-    Reflex("DofReflex", _SW, "iliopsoas", "pelvis_tilt", 0.005,
-           (("KP", "~1.15" + _K), ("KV", "~0.25" + _K), ("P0", "~-0.105<-1,1>"))),
-    Reflex("MuscleReflex", _SW, "iliopsoas", "hamstrings", 0.005, (("KL", "~-4.0" + _K), ("L0", "~0.85<0,2>"))),
-    Reflex("MuscleReflex", _SW, "hamstrings", delay=0.005, par=(("KF", "~0.65" + _K),)),
-    Reflex("MuscleReflex", _SW, "glut_max", delay=0.005, par=(("KF", "~0.4" + _K),)),
-)
-#: the SCONE muscles the table names
-SCONE_MUSCLES: tuple[str, ...] = ("hamstrings", "glut_max", "iliopsoas", "vasti", "gastroc", "soleus", "tib_ant")
-
-
-def par_name(spec_name: str) -> str:
-    """Our spec name -> SCONE .par name (strip ``scone.``)."""
-    pre = PREFIX + "."
-    if not spec_name.startswith(pre):
-        raise ValueError(f"{spec_name!r} is not a {PREFIX}_gait parameter")
-    return spec_name[len(pre):]
-
-
-def spec_name(scone_name: str) -> str:
-    """SCONE .par name -> our spec name (``scone.`` + the name)."""
-    return f"{PREFIX}.{scone_name}"
-
-
-def scone_gait_spec(reflexes: tuple[Reflex, ...] = GH2010V7,
-                    gait_par: tuple[tuple[str, str], ...] = GAIT_STATE_PAR) -> ParamSpec:
-    """Every parameter and constant the table names, ``scone.<SCONE name>``, in the order
-    SCONE creates them (the .par order). Repeated names are one parameter, as in SCONE
-    (par_io::get returns an existing name)."""
-    rows: dict[str, Param] = {}
-
-    def add(name: str, text: str, doc: str) -> None:
-        v, lo, hi, free = parse_scone_value(text)
-        n = spec_name(name)
-        if n not in rows:
-            rows[n] = Param(n, v, lo, hi, free, doc + ("" if free else " (constant in SCONE)"))
-
-    for k, t in gait_par:
-        add(k, t, f"GaitStateController.{k} [C]")
-    for r in reflexes:
-        keys = {"MuscleReflex": MUSCLE_KEYS, "ConditionalMuscleReflex": MUSCLE_KEYS + COND_KEYS,
-                "DofReflex": DOF_KEYS}[r.kind]
-        given = dict(r.par)
-        bad = set(given) - set(keys)
-        if bad:
-            raise ValueError(f"{r.kind} {r.par_base}: unknown keys {sorted(bad)}")
-        for k in keys:                          # SCONE's INIT_PAR order: the .par order
-            if k in given:
-                add(r.key_name(k), given[k], f"{r.kind} {r.par_base} {k} in {r.states} [C]")
-    return ParamSpec(tuple(rows.values()))
-
-
-# -- pure parts -----------------------------------------------------------------------------------
-def sagittal_positions(sensors: Sensors, knee_in_femur: tuple[float, float] = KNEE_IN_FEMUR,
-                       ankle_in_tibia: tuple[float, float] = ANKLE_IN_TIBIA,
-                       hip_from_com: tuple[float, float] = HIP_FROM_PELVIS_COM) -> jax.Array:
-    """(2,) [right, left] x(ankle) - x(pelvis COM) [m] (SCONE's ``sagittal_pos``, foot body =
-    talus, COM at the ankle): the planar chain pelvis COM -> hip -> knee -> ankle, each
-    offset (forward, up) in its segment's frame rotated by the segment's absolute angle
-    a (counter-clockwise, x forward, z up; x-part dx cos a - dz sin a): pelvis -lean,
-    thigh a_t = hip - lean, shank a_t + knee (the convention of :mod:`mjxgait.spinal.leg`)."""
-    lean = sensors.trunk_angle
-    ja = sensors.joint_angle
-    hip, knee = ja[jnp.array([0, 3])], ja[jnp.array([1, 4])]
-    rx = lambda off, a: off[0] * jnp.cos(a) - off[1] * jnp.sin(a)   # noqa: E731
-    a_t = hip - lean
-    return rx(hip_from_com, -lean) + rx(knee_in_femur, a_t) + rx(ankle_in_tibia, a_t + knee)
-
-
-def leg_load(sensors: Sensors) -> jax.Array:
-    """(2,) leg load [BW]: vertical heel + toe force (SCONE: |contact force| / BW)."""
-    return sensors.grf_heel + sensors.grf_toe
-
-
-def update_leg_states(state, load, sag, stance_thr, swing_thr, leg_length,
-                      late_thr=0.0, liftoff_thr=-1.0, landing_thr=0.0):
-    """One GaitStateController::UpdateLegStates (GaitStateController.cpp:132-222) for both
-    legs: ``state`` (2,) int32 in {-1 Unknown, 0..4 = STATES}, ``load`` (2,) [BW], ``sag``
-    (2,) [m]; thresholds as SCONE's (position ones in leg lengths). -> new state (2,)."""
-    st = load > stance_thr
-    sw = load <= swing_thr
-    late = sag < leg_length * late_thr
-    lift = sag < leg_length * liftoff_thr
-    land = sag > leg_length * landing_thr
-    behind = st[::-1] & (sag < sag[::-1])
-    i32 = lambda x: jnp.asarray(x, jnp.int32)                 # noqa: E731
-    stance_entry = jnp.where(behind, i32(LIFTOFF), jnp.where(late, i32(LATE), i32(EARLY)))
-    nxt = {
-        UNKNOWN: jnp.where(st, stance_entry, jnp.where(land, i32(LANDING), i32(SWING))),
-        EARLY: jnp.where(behind, i32(LIFTOFF), jnp.where(late, i32(LATE), i32(EARLY))),
-        LATE: jnp.where(behind | lift, i32(LIFTOFF), i32(LATE)),
-        LIFTOFF: jnp.where(sw, i32(SWING), i32(LIFTOFF)),
-        SWING: jnp.where(st & (sag > sag[::-1]), i32(EARLY),
-                         jnp.where(~st & land, i32(LANDING), i32(SWING))),
-        LANDING: jnp.where(st, i32(EARLY), i32(LANDING)),
-    }
-    out = jnp.asarray(state, jnp.int32)
-    new = out
-    for s, v in nxt.items():
-        new = jnp.where(out == s, v, new)
-    return new
 
 
 # -- sensor channels ------------------------------------------------------------------------------
@@ -402,9 +133,10 @@ class SconeGaitController(ControllerBase):
     :func:`scone_gait_spec` (any order, read by name); dt: control tick [s]; delays: apply
     the reflex delays (False: all 0, a diagnostic); muscles: our muscle names per leg in
     sensor/output order (default MUSCLES_PER_LEG); muscle_map: (SCONE name, our name) pairs
-    (default: same names); knee_in_femur, ankle_in_tibia, hip_from_com: joint offsets
-    (forward, up) [m] in the femur, tibia and pelvis frames (the last from the pelvis COM),
-    see :func:`sagittal_positions`; leg_length [m] (SCONE Leg::MeasureLength, the
+    (default: same names); knee_in_femur, ankle_in_tibia, hip_from_com (keyword-only,
+    required): the model's joint offsets (forward, up) [m] in the femur, tibia and pelvis
+    frames (the last from the pelvis COM, :class:`mjxgait.body.model.BodyFacts`), see
+    :func:`~mjxgait.spinal.scone_states.sagittal_positions`; leg_length [m] (SCONE Leg::MeasureLength, the
     femur -> tibia -> talus origin distances; None = |knee_in_femur| + |ankle_in_tibia|).
     """
 
@@ -414,9 +146,9 @@ class SconeGaitController(ControllerBase):
     delays: bool = True
     muscles: tuple[str, ...] = MUSCLES_PER_LEG
     muscle_map: tuple[tuple[str, str], ...] = ()
-    knee_in_femur: tuple[float, float] = KNEE_IN_FEMUR
-    ankle_in_tibia: tuple[float, float] = ANKLE_IN_TIBIA
-    hip_from_com: tuple[float, float] = HIP_FROM_PELVIS_COM
+    knee_in_femur: tuple[float, float] = field(kw_only=True)
+    ankle_in_tibia: tuple[float, float] = field(kw_only=True)
+    hip_from_com: tuple[float, float] = field(kw_only=True)
     leg_length: float | None = None
 
     def __post_init__(self):
@@ -526,33 +258,11 @@ class SconeGaitController(ControllerBase):
 
 
 # -- factory ---------------------------------------------------------------------------------------
-def model_geometry(gm) -> dict:
-    """knee_in_femur, ankle_in_tibia and hip_from_com (forward, up) [m] of a loaded
-    GaitModel: the MuJoCo body offsets of tibia_r in femur_r, calcn_r (the ankle) in
-    tibia_r, and femur_r in the pelvis minus the pelvis COM. Absent bodies keep the
-    defaults."""
-    import mujoco
-    m, out = gm.mj_model, {}
-    pos = {}
-    for b in ("femur_r", "tibia_r", "calcn_r"):
-        i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b)
-        if i >= 0:
-            pos[b] = np.asarray(m.body_pos[i], float)
-    xz = lambda v: (float(v[0]), float(v[2]))                   # noqa: E731
-    if "tibia_r" in pos:
-        out["knee_in_femur"] = xz(pos["tibia_r"])
-    if "calcn_r" in pos:
-        out["ankle_in_tibia"] = xz(pos["calcn_r"])
-    if "femur_r" in pos:
-        out["hip_from_com"] = xz(pos["femur_r"] - np.asarray(gm.pelvis_ipos, float))
-    return out
-
-
-def make_from_options(opts: dict, dt: float, gm=None) -> SconeGaitController:
+def make_from_options(opts: dict, dt: float, body) -> SconeGaitController:
     """Controller from ``controller.options``: ``delays`` (bool, default true), ``muscles``
     (our muscle names per leg in the body's order, default MUSCLES_PER_LEG), ``muscle_map``
-    ({SCONE name: our name}, default the same names). Geometry from ``gm`` when given.
-    Bad options -> ConfigError."""
+    ({SCONE name: our name}, default the same names). Joint offsets from ``body`` (the
+    model's :class:`mjxgait.body.model.BodyFacts`). Bad options -> ConfigError."""
     opts = dict(opts)
     delays = opts.pop("delays", True)
     muscles = opts.pop("muscles", list(MUSCLES_PER_LEG))
@@ -570,19 +280,17 @@ def make_from_options(opts: dict, dt: float, gm=None) -> SconeGaitController:
     if unknown:
         raise ConfigError(f"controller.options.muscle_map: unknown SCONE muscle(s) {unknown}; "
                           f"known: {list(SCONE_MUSCLES)}")
-    geo = model_geometry(gm) if gm is not None else {}
     try:
         return SconeGaitController(dt=dt, delays=delays, muscles=tuple(muscles),
-                                   muscle_map=tuple(sorted(mmap.items())), **geo)
+                                   muscle_map=tuple(sorted(mmap.items())), knee_in_femur=body.knee_in_femur,
+                                   ankle_in_tibia=body.ankle_in_tibia, hip_from_com=body.hip_from_com)
     except ValueError as e:
         raise ConfigError(f"controller.options: {e}") from None
 
 
 def from_config(opts: dict, ctx) -> SconeGaitController:
     """Registry factory (``controller.arch = "scone_gait"``), see :func:`make_from_options`."""
-    return make_from_options(opts, ctx.dt, ctx.gm)
+    return make_from_options(opts, ctx.dt, ctx.needs_body("scone_gait"))
 
 
-__all__ = ["GH2010V7", "Reflex", "SconeGaitController", "SconeGaitState", "scone_gait_spec",
-           "update_leg_states", "sagittal_positions", "par_name", "spec_name", "parse_scone_value",
-           "state_mask_name", "from_config", "make_from_options", "STATES"]
+__all__ = ["SconeGaitController", "SconeGaitState", "sensor_vector", "from_config", "make_from_options"]
