@@ -101,6 +101,17 @@ def test_sweep_outputs_and_resume_equals_uninterrupted(tmp_path, monkeypatch, ca
     assert pa == pb
     # the folder of a run refuses a fresh start over it
     assert sweep.main(["--quiet", "--out", str(full)]) == 2
+    # the Python API is the command: the same search (``--set`` strings and ``a__b`` keywords
+    # alike), nothing written without ``out``
+    import mjxgait
+    monkeypatch.chdir(tmp_path)
+    before = sorted(tmp_path.rglob("*"))
+    r = mjxgait.run_sweep("default", sets=[x for x in TINY if not x.startswith("optimizer.")],
+                          optimizer__population=4, optimizer__generations=3, progress=False, video=False)
+    assert r.out is None and sorted(tmp_path.rglob("*")) == before
+    np.testing.assert_array_equal(r.history[:, cols], a[:, cols])
+    assert r.best_params == pa and r.best_score == pytest.approx(s["best_score"], rel=1e-6)
+    assert r.summary["generations"] == 3 and r.summary["verdict"] == s["verdict"]
 
 
 @pytest.mark.slow
@@ -123,6 +134,12 @@ def test_simulate_writes_strict_summary(tmp_path, capsys):
                           "--set", "duration_s=0.3", "--set", "objective.skip_s=0.1"]) == 0
     s = json.loads((out / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
     assert s["params_source"].endswith("default.json") and s["wall_s"] > 0 and s["duration_s"] == pytest.approx(0.3)
+    import mjxgait                             # the Python API: the same simulation, no files
+    r = mjxgait.run_simulation("default", duration_s=0.3, objective__skip_s=0.1, progress=False,
+                               figures=False, video=False)
+    assert r.out is None and r.params_source == s["params_source"]
+    for k in ("distance_m", "xcorr", "fell", "verdict"):
+        assert r.summary[k] == s[k], k
     assert s["seed"] == 0 and s["code_version"] and s["units"]["distance_m"] == "m"
     import mujoco
     import jax
