@@ -241,17 +241,23 @@ def spanned(c: dict, mname: str) -> list[str]:
     return joints[min(idx):max(idx)]
 
 
+def _model_at_zero(osim_path: Path):
+    """(model, state, coordinate set) of the .osim with every coordinate at 0 (the file's
+    defaults are a gait pose)."""
+    m = _osim().Model(str(osim_path))
+    s = m.initSystem()
+    cs = m.getCoordinateSet()
+    for i in range(cs.getSize()):
+        cs.get(i).setValue(s, 0.0, False)
+    return m, s, cs
+
+
 def opensim_tables(osim_path: Path, c: dict, side: str = "r", step: float | None = None) -> dict:
     """OpenSim musculotendon lengths and moment arms (computeMomentArm = -dL/dq) of every
     muscle of one leg over the coordinates it spans (GRID_DEG, every other value for the
     two-joint muscles; or a uniform ``step`` [deg]); the other coordinates at 0. Also the
     largest |moment arm| about the coordinates it does not span (must be 0)."""
-    osim = _osim()
-    m = osim.Model(str(osim_path))
-    s = m.initSystem()
-    cs = m.getCoordinateSet()
-    for i in range(cs.getSize()):          # the file's defaults are a gait pose, not 0
-        cs.get(i).setValue(s, 0.0, False)
+    m, s, cs = _model_at_zero(osim_path)
     out = {}
     grid = dict(GRID_DEG)
     if step is not None:
@@ -798,12 +804,7 @@ FIT_COORD = {"iliopsoas": ("hip", "hip_flexion", np.arange(-30.0, 90.1, 2.5)),
 
 def opensim_curve(osim_path: Path, mname: str, coord: str, degs) -> tuple[np.ndarray, np.ndarray]:
     """OpenSim length and moment arm of ``mname`` along one coordinate (others 0)."""
-    osim = _osim()
-    m = osim.Model(str(osim_path))
-    s = m.initSystem()
-    cs = m.getCoordinateSet()
-    for i in range(cs.getSize()):          # the file's defaults are a gait pose, not 0
-        cs.get(i).setValue(s, 0.0, False)
+    m, s, cs = _model_at_zero(osim_path)
     q = cs.get(coord)
     mu = m.getMuscles().get(mname)
     L, A = [], []
