@@ -136,9 +136,10 @@ def readout_fields(gm, harness) -> tuple[str, ...]:
 
 @functools.lru_cache(maxsize=8)
 def _jitted(ex):
-    """(init, step, readout) of the experiment's controller and readout, jitted and vmapped
-    (cached per experiment so repeated runs never recompile). ``readout(*fields)`` takes
-    the (B, ...) arrays of :func:`readout_fields` in that order."""
+    """(init, step, readout, wrench) of the experiment's controller and readout, jitted and
+    vmapped (cached per experiment so repeated runs never recompile). ``readout(*fields)``
+    takes the (B, ...) arrays of :func:`readout_fields` in that order; ``wrench(*fields)``
+    is its harness wrench alone (XLA drops the sensors: the substeps between ticks)."""
     import jax
     import jax.numpy as jnp
 
@@ -158,15 +159,16 @@ def _jitted(ex):
 
     init = jax.jit(jax.vmap(ctrl.init))
     step = jax.jit(jax.vmap(lambda p, c, s, t: ctrl.step(p, c, s, t)[:2], in_axes=(0, 0, 0, None)))
-    return init, step, jax.jit(jax.vmap(one))
+    return init, step, jax.jit(jax.vmap(one)), jax.jit(jax.vmap(lambda *f: one(*f)[1]))
 
 
-def bind_readout(ex, sim):
+def bind_readout(ex, sim, wrench_only: bool = False):
     """``() -> (Sensors, (B, 6) harness wrench)`` of the ``mujoco.batch.Batch`` ``sim``'s
-    current fields through the package's readout (binds them now, so call this before the
-    batch's next call: a field bound between calls is zero until then)."""
+    current fields through the package's readout, or ``() -> (B, 6) wrench`` with
+    ``wrench_only`` (binds them now, so call this before the batch's next call: a field
+    bound between calls is zero until then)."""
     fields = [sim.bind(n.split(".")[-1]) for n in readout_fields(ex.gm, ex.sim_cfg.harness)]
-    fn = _jitted(ex)[2]
+    fn = _jitted(ex)[3 if wrench_only else 2]
     return lambda: fn(*[np.asarray(f) for f in fields])
 
 
@@ -198,11 +200,11 @@ def closed_loop_c(ex, P, nthread: int | None = None, duration: float | None = No
     mujoco.mj_getState(m, d, s0, spec)
     sim = mjbatch.Batch(m, nsim=B, nthread=nthread)
     sim.state[:] = s0
-    read = bind_readout(ex, sim)
+    read, read_wrench = bind_readout(ex, sim), bind_readout(ex, sim, wrench_only=True)
     sim.forward()                                  # derived fields of the start state
     ctrl, xfrc = sim.bind("ctrl"), sim.bind("xfrc_applied")
     ids, pel, harness = gm.muscle_actuator_ids, gm.pelvis_body, cfg.harness.enabled
-    init, step, _ = _jitted(ex)
+    init, step = _jitted(ex)[:2]
     per_call = 1 if harness else n_sub             # harness: wrench before every physics step
     with jax.default_device(cpu):
         Pc = jax.device_put(jnp.asarray(P, jnp.float32), cpu)
@@ -222,7 +224,10 @@ def closed_loop_c(ex, P, nthread: int | None = None, duration: float | None = No
                     xfrc[:, pel] = np.asarray(w)
                 sim.step(nstep=per_call)
                 t2 = time.perf_counter()
-                sens, w = read()
+                if j + per_call < n_sub:           # inside the tick: only the wrench moves
+                    w = read_wrench()
+                else:                              # the tick's end: sensors for the controller
+                    sens, w = read()
                 t_phys += t2 - t1
             t_ctrl += time.perf_counter() - t0
             joints.append(np.asarray(sens.joint_angle))
@@ -249,4 +254,4 @@ def bench_c_closed_loop(ex, batch: int, nthread: int, duration: float | None = N
             "physics_wall_s": out["physics_wall_s"], "controller_wall_s": out["controller_wall_s"],
             "controller_share": out["controller_wall_s"] / t,
             "finite": bool(np.all(np.isfinite(out["state"]))),
-            "controller_backend": "jax cpu (jit, vmap)", "physics": "mujoco.rollout per control tick"}
+            "controller_backend": "jax cpu (jit, vmap)", "physics": "mujoco.batch, stepped per control tick (per physics step with the harness)"}
