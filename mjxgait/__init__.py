@@ -47,6 +47,7 @@ _LAZY = {
     "search.refine": ("refine",),
     "scenario.experiment": ("Experiment", "build_experiment"),
     "cli.api.sweep": ("run_sweep", "SweepResult"), "cli.api.simulation": ("run_simulation", "SimulationResult"), "cli.api.sensitivity": ("run_sensitivity", "SensitivityResult"),
+    "cli.api.portfolio": ("run_portfolio", "PortfolioRun"),
     "output.thesis": ("run_thesis",),
     "output.thesis_report": ("thesis_markdown", "write_thesis", "thesis_figures"),
 }

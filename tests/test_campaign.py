@@ -2,8 +2,9 @@
 
 CI: the time-to-gait bookkeeping (pure functions) and the campaign's plumbing (every part
 with a stub interpreter: files, the step record, a failed and a timed-out step that do not
-stop the part). ``full_check``: the real ``--dry-run`` of each part on the CPU (tiny sizes,
-but every compile is real: minutes each), checking the files and their JSON keys.
+stop the part; part 2 only points to scripts/research/gpu/portfolio.sh). ``full_check``: the
+real ``--dry-run`` of parts 1 and 3 on the CPU (tiny sizes, but every compile is real:
+minutes each), checking the files and their JSON keys.
 """
 from __future__ import annotations
 
@@ -25,12 +26,14 @@ SCRIPT = REPO / "scripts" / "research" / "gpu" / "campaign.sh"
 PART_FILES = {
     1: {"part1.log", "campaign_1.json", "bench_human_walk.json", "stages_human_walk.json",
         "guard_human_walk_1ms.json", "guard_human_walk_2ms.json", "bench_default.json"},
-    2: {"part2.log", "campaign_2.json", "time_to_gait.json", "time_to_gait.md"},
+    2: {"part2.log", "campaign_2.json"},
     3: {"part3.log", "campaign_3.json", "gradient_cpg.json", "gradient_single_joint.json",
         "gradient_table.md"},
 }
-PART_STEPS = {1: ["bench_human_walk", "stages_human_walk", "guard_1ms", "guard_2ms", "bench_default"],
+PART_STEPS = {1: ["bench_human_walk", "guard_1ms", "guard_2ms", "bench_default", "stages_human_walk"],
               2: ["time_to_gait"], 3: ["grad_cpg", "grad_sj", "table"]}
+#: the status of every step of a part that runs through (part 2 has moved to portfolio.sh)
+PART_STATUS = {1: "ok", 2: "moved", 3: "ok"}
 SUMMARY_KEYS = {"part", "dry_run", "budget_s", "started", "wall_s", "host", "gpu", "python", "commit",
                 "settings", "steps", "files"}
 STEP_KEYS = {"name", "status", "rc", "seconds", "timeout_s", "note", "outputs"}
@@ -161,9 +164,9 @@ def test_campaign_plumbing(part, stub, tmp_path):
     s = _summary(out, part)
     assert s["part"] == part and s["dry_run"] is True
     assert [st["name"] for st in s["steps"]] == PART_STEPS[part]
-    assert all(st["status"] == "ok" and st["rc"] == 0 for st in s["steps"]), s["steps"]
+    assert all(st["status"] == PART_STATUS[part] and st["rc"] == 0 for st in s["steps"]), s["steps"]
     assert set(s["files"]) == files
-    for name in files - {f"part{part}.log", "gradient_table.md", "time_to_gait.md"}:
+    for name in files - {f"part{part}.log", "gradient_table.md"}:
         json.loads((out / name).read_text())               # every JSON parses
 
 
@@ -231,24 +234,20 @@ def test_dry_run_part1(tmp_path):
         assert g["fast_timestep"] == pytest.approx(ts) and g["n"] == 4 and isinstance(g["pass"], bool)
 
 
-@pytest.mark.full_check
-def test_dry_run_part2(tmp_path):
-    out, _ = _dry(2, tmp_path)
-    t = json.loads((out / "time_to_gait.json").read_text())
-    assert {"info", "start_check", "runs", "summary", "wall_s_total"} <= set(t)
-    assert t["info"]["init"] == "defaults" and t["info"]["config"] == "human_walk"
-    assert 0 <= t["start_check"]["bands"] <= 20
-    assert [(r["method"], r["seed"]) for r in t["runs"]] == [("mf", 0), ("cma", 0)]
-    for r in t["runs"]:
-        assert "error" not in r, r
-        assert {"reached", "generations", "wall_s", "first_generation_s", "checks", "time_to_k",
-                "best_bands", "sim_s_per_generation", "stop_reason"} <= set(r)
-        assert r["generations"] == 2 and [c["generation"] for c in r["checks"]] == [1, 2]
-    mf, cma = t["runs"]
-    assert mf["stages_s"] == [0.5] and cma["stages_s"] == []
-    assert mf["sim_s_per_generation"] < cma["sim_s_per_generation"]     # 4 x 1 s vs 4 x 0.5 + 2 x 0.5
-    assert set(t["summary"]["methods"]) == {"mf", "cma"}
-    assert "| mf | 0 |" in (out / "time_to_gait.md").read_text()
+def test_part2_points_to_portfolio(tmp_path):
+    """Part 2 moved to scripts/research/gpu/portfolio.sh: a pointer, no setup, exit 0."""
+    for dry in (True, False):
+        out = tmp_path / f"out{int(dry)}"
+        env = _env({"GPU_SETUP": "gpu", "CAMPAIGN_PYTHON": "/nonexistent/python"})
+        r = subprocess.run(["bash", str(SCRIPT), "2", str(out)] + (["--dry-run"] if dry else []), cwd=REPO,
+                           env=env, capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0, r.stderr[-2000:]
+        assert "scripts/research/gpu/portfolio.sh" in r.stdout
+        assert {p.name for p in out.iterdir()} == PART_FILES[2]
+        s = _summary(out, 2)
+        assert s["dry_run"] is dry and [(st["name"], st["status"]) for st in s["steps"]] == [("time_to_gait", "moved")]
+        assert "portfolio.sh" in s["steps"][0]["note"]
+        assert "setup" not in (out / "part2.log").read_text()
 
 
 @pytest.mark.full_check
@@ -263,12 +262,14 @@ def test_dry_run_part3(tmp_path):
 
 
 @pytest.mark.parametrize("part,expect", [
-    (1, ["--config human_walk --batch 4096,16384,65536 --steps 1000 --reps 1 --c-batch 4096 --c-closed-batch 4096",
+    (1, ["--config human_walk --batch 4096,16384 --steps 1000 --reps 1 --c-batch 4096 --c-closed-batch 1024 "
+         "--c-closed-duration 0.2 --json",
          "--profile-stages --batch 16384 --stage-batch 16384 --stage-steps 300",
          "--guard 64 --guard-duration 2.0 --json", "--set sim.timestep=0.002 --set sim.control_dt=0.002",
-         "-m mjxgait.bench --batch 4096,16384,65536"]),
-    (2, ["scripts/research/gpu/time_to_gait.py human_walk --methods mf,cma --check-every 1 --bands 15 "
-         "--population 4096 --seeds 0,1,2 --total-wall-s"]),
+         "-m mjxgait.bench --batch 16384 --steps 1000 --reps 1 --c-batch 4096 --c-closed-batch 1024",
+         "=== [bench_human_walk] (timeout 155 s)", "=== [bench_default] (timeout 110 s)",
+         "=== [guard_1ms] in the background (timeout 130 s)"]),
+    (2, ["scripts/research/gpu/portfolio.sh"]),
     (3, ["--seeds 10 --K 8 --steps 4 --ref-pairs 200 --cells human_walk_cpg@1s,human_walk_cpg@2s,human_walk_cpg@5s",
          "--seeds 10 --K 8 --steps 4 --ref-pairs 200 --cells single_joint@2s"]),
 ])
@@ -284,4 +285,21 @@ def test_campaign_device_command_lines(part, expect, stub, tmp_path):
         assert e in log, e
     s = _summary(out, part)
     assert s["dry_run"] is False and s["budget_s"] == 540
-    assert all(st["status"] == "ok" for st in s["steps"]) and {p.name for p in out.iterdir()} == PART_FILES[part]
+    assert all(st["status"] == PART_STATUS[part] for st in s["steps"])
+    assert {p.name for p in out.iterdir()} == PART_FILES[part]
+
+
+def test_stages_skipped_without_its_time(stub, tmp_path):
+    """The stage profile (~300 s) starts only with 240 s left: a short part 1 records it as
+    skipped, with the ONLY= rerun in its note, and runs the other steps."""
+    out = tmp_path / "out"
+    env = _env({"CAMPAIGN_PYTHON": str(stub), "GPU_SETUP": "none", "CAMPAIGN_BUDGET_S": "200"})
+    r = subprocess.run(["bash", str(SCRIPT), "1", str(out)], cwd=REPO, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    st = {x["name"]: x for x in _summary(out, 1)["steps"]}
+    assert list(st) == PART_STEPS[1]
+    assert st["stages_human_walk"]["status"] == "skipped"
+    assert "needs 240 s" in st["stages_human_walk"]["note"] and "ONLY=stages_human_walk" in st["stages_human_walk"]["note"]
+    assert all(st[n]["status"] == "ok" for n in PART_STEPS[1][:-1]), st
+    assert not (out / "stages_human_walk.json").exists()

@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjxgait.cli import bench, export, sensitivity, simulate, sweep, thesis
+from mjxgait.cli import bench, export, portfolio, sensitivity, simulate, sweep, thesis
 from mjxgait.cli.common import run_main
 from mjxgait.cli.console import LineStream
 
 CLIS = {"simulate": simulate, "sweep": sweep, "export": export, "thesis": thesis, "bench": bench,
-        "sensitivity": sensitivity}
+        "sensitivity": sensitivity, "portfolio": portfolio}
 MARKUP = ("``", ":func:", ":mod:", ":class:", ":meth:", ":data:")
 
 

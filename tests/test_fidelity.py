@@ -24,7 +24,7 @@ def toy(P, bounds, sizes):
             return c, {"x": x, "alive": alive}
         return jax.lax.scan(body, c, None, length=n)
 
-    def score(carry, traj, n, last):
+    def score(carry, traj, n, last, p=None):
         return carry["x"] + 0.0 * traj["x"][:, -1], {"dist": carry["x"]}
 
     return F.staged(jnp.asarray(P, jnp.float32), start=start, advance=advance, score=score,

@@ -59,7 +59,7 @@ def test_every_module_is_in_a_layer():
     loose = [m for m, f in MODULES.items() if layer(m) == TOP and f.parent != PKG]
     assert not loose, f"modules outside the layers: {loose}"
     top = sorted(m for m in MODULES if layer(m) == TOP)
-    assert top == ["mjxgait", "mjxgait.bench", "mjxgait.export", "mjxgait.sensitivity",
+    assert top == ["mjxgait", "mjxgait.bench", "mjxgait.export", "mjxgait.portfolio", "mjxgait.sensitivity",
                    "mjxgait.simulate", "mjxgait.sweep", "mjxgait.thesis"], top     # the entry points
 
 

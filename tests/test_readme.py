@@ -47,8 +47,8 @@ def png_literals(path: Path) -> set[str]:
 
 def test_the_table_names_every_command():
     figs = readme_figures()
-    assert set(figs) == {"sweep", "simulate", "export", "thesis", "sensitivity", "bench"}
-    assert figs["export"] == figs["bench"] == (set(), set())
+    assert set(figs) == {"sweep", "simulate", "export", "thesis", "sensitivity", "bench", "portfolio"}
+    assert figs["export"] == figs["bench"] == figs["portfolio"] == (set(), set())
 
 
 @pytest.mark.parametrize("command", sorted(WRITERS))

@@ -275,7 +275,7 @@ TERMS: dict[str, Term] = {
     "joint_rmse": Term(lambda x: x.rmse(JOINT_NAMES)),
     "grf_rmse": Term(lambda x: x.rmse(GRF_NAMES)),
     "foot_load": Term(lambda x: -jnp.abs(foot_load(x.traj, x.skip_s, x.dt) - x.o.target_foot_load)),
-    "speed_band": Term(lambda x: gait_costs.speed_band(x.speed, *(float(v) for v in x.o.speed_band))),
+    "speed_band": Term(lambda x: gait_costs.speed_band(x.speed, *tuple(x.o.speed_band))),
     "effort": Term(lambda x: gait_costs.effort(x.traj, x.mask)),
     "grf_excess": Term(lambda x: gait_costs.grf_excess(x.traj, x.mask, x.o.grf_threshold)),
     "trunk": Term(lambda x: gait_costs.trunk_rms(x.traj, x.mask, x.o.trunk_target)),
@@ -286,36 +286,67 @@ TERMS: dict[str, Term] = {
 }
 
 
+class ObjectiveRows(NamedTuple):
+    """Per-candidate objective settings (:func:`evaluate`'s ``rows``): ``weights`` {term: (B,)}
+    (a term absent or float 0 is not computed), ``target_speed (B,)`` [m/s], ``speed_band
+    (B, 2)`` [m/s]. A pytree: it travels through jit and batching."""
+
+    weights: dict
+    target_speed: jax.Array
+    speed_band: jax.Array
+
+
+class _RowObjective:
+    """The objective section ``o`` seen through :class:`ObjectiveRows`: ``target_speed`` and
+    ``speed_band`` per candidate (``speed_band`` as the pair ``(lo (B,), hi (B,))``)."""
+
+    def __init__(self, o, rows: ObjectiveRows):
+        self._o, self.target_speed = o, rows.target_speed
+        self.speed_band = (rows.speed_band[:, 0], rows.speed_band[:, 1])
+        self.weights = rows.weights
+
+    def __getattr__(self, name):
+        return getattr(self._o, name)
+
+
 def evaluate(traj: Trajectory, o: Any, *, dt: float, reference: Reference, signals: Sequence[str],
              periods: Sequence[float], body_mass: float, joint_range: ArrayLike | None = None,
              skip_s: float | None = None, smooth_temperature: float | None = None,
-             fail_fitness: float = -1e6) -> tuple[jax.Array, dict[str, jax.Array]]:
+             fail_fitness: float = -1e6, rows: Any = None) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Weighted composite fitness (higher = better) and every term separately.
 
     ``o``: the objective config section (weights and settings, :class:`Inputs`); ``skip_s``
     overrides ``o.skip_s`` (partial trajectories of :mod:`mjxgait.search.fidelity`); the
-    other arguments as in :class:`Inputs`. Returns ``(fitness (B,), terms)`` where ``terms``
-    maps each computed term name (module docstring) to a (B,) array, plus ``"fell"``.
+    other arguments as in :class:`Inputs`. ``rows``: per-candidate objective settings
+    (:class:`ObjectiveRows`: weights {term: (B,)}, target_speed (B,), speed_band (B, 2)) that
+    replace ``o``'s (the islands of a portfolio, each with its own objective, in one batch).
+    Returns ``(fitness (B,), terms)`` where ``terms`` maps each computed term name (module
+    docstring) to a (B,) array, plus ``"fell"``.
     """
-    weights = {k: float(v) for k, v in o.weights.items()}
+    if rows is not None:
+        o = _RowObjective(o, rows)
+        weights = dict(rows.weights)
+    else:
+        weights = {k: float(v) for k, v in o.weights.items()}
     unknown = set(weights) - set(TERMS)
     if unknown:
         raise ValueError(f"unknown objective terms {sorted(unknown)}; known: {list(TERMS)}")
+    nonzero = lambda v: v is not None and (not isinstance(v, float) or v != 0.0)    # noqa: E731
     x = Inputs(traj, o, _dt(traj, dt), reference, tuple(signals), tuple(float(p) for p in periods),
                float(o.skip_s if skip_s is None else skip_s), smooth_temperature, joint_range,
                float(body_mass))
     terms = {}
     for name, term in TERMS.items():
-        if term.always or weights.get(name, 0.0):
+        if term.always or nonzero(weights.get(name, 0.0)):
             v = resolve(term.fn)(x)
             if v is not None:
                 terms[name] = v
     terms["fell"] = (~jnp.all(traj.alive, -1)).astype(jnp.float32)
-    missing = [k for k, v in weights.items() if v != 0.0 and k not in terms]
+    missing = [k for k, v in weights.items() if nonzero(v) and k not in terms]
     if missing:
         raise ValueError(f"objective terms {missing} lack their inputs (joint_rmse: joints and "
                          f"grf_rmse: 'grf' in objective.signals; limit: the joint range; cot: "
                          f"a metabolic record)")
-    fit = sum(v * terms[k] for k, v in weights.items() if v != 0.0)
+    fit = sum(v * terms[k] for k, v in weights.items() if nonzero(v))
     fit = jnp.zeros_like(x.distance) + fit
     return jnp.where(jnp.isfinite(fit), fit, fail_fitness), terms

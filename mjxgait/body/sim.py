@@ -151,6 +151,14 @@ class _Carry(NamedTuple):
     energy: jax.Array          # gross metabolic energy so far [J]
 
 
+#: The fields of a scenario row (:mod:`mjxgait.scenario.scenarios`), data in the batch: the
+#: forward pelvis speed offset at the start [m/s], the push protocol of :func:`push_force`
+#: (force [N], duration [s], first [s], interval [s]; force 0 = none) and gravity (x, y, z)
+#: [m/s^2] (a slope is gravity tilted in the sagittal plane, as ``load_model(slope_deg=)``).
+SCENARIO_FIELDS = ("speed_offset", "push_force", "push_duration_s", "push_start_s", "push_interval_s",
+                   "gravity_x", "gravity_y", "gravity_z")
+
+
 def push_force(push: tuple, t) -> jax.Array:
     """Horizontal pelvis force [N] at time ``t`` [s] of the protocol ``push`` = (F, duration,
     first, interval): -F (backward) during [first, first + duration), +F during the same
@@ -200,11 +208,14 @@ def initial_data(gm: "mdl.GaitModel", cfg: SimConfig) -> mjx.Data:
     return mjx.put_data(gm.mj_model, init_state_mjdata(gm, cfg), impl="jax")
 
 
-def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array):
+def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array, scen: jax.Array | None = None):
     """The record-sample scan body ``record(carry, _) -> (carry, (row, aux_row, qpos))`` of
-    one candidate with full parameter vector ``p``."""
+    one candidate with full parameter vector ``p``; ``scen``: its scenario row (:data:`SCENARIO_FIELDS`,
+    None = the config's own pushes and the model's gravity)."""
     _, n_ticks, n_sub = cfg.counts(gm.timestep)
     m = gm.mjx_model
+    if scen is not None:                           # the scenario's gravity (slope) is data
+        m = m.replace(opt=m.opt.replace(gravity=scen[5:8].astype(m.opt.gravity.dtype)))
     act_idx = jnp.asarray(gm.muscle_act_adr)
     ctrl_idx = jnp.asarray(gm.muscle_actuator_ids)
     hcfg = cfg.harness
@@ -225,8 +236,8 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
     def physics(_, x):
         d, lm, mo = x
         d = apply_harness(gm, hcfg, d)
-        if cfg.push:                               # pelvis pushes on top of the harness wrench
-            fx = push_force(cfg.push, d.time).astype(d.xfrc_applied.dtype)
+        if cfg.push or scen is not None:           # pelvis pushes on top of the harness wrench
+            fx = push_force(cfg.push if scen is None else scen[1:5], d.time).astype(d.xfrc_applied.dtype)
             if not hcfg.enabled:
                 d = d.replace(xfrc_applied=d.xfrc_applied.at[gm.pelvis_body].set(0.0))
             d = d.replace(xfrc_applied=d.xfrc_applied.at[gm.pelvis_body, 0].add(fx))
@@ -286,11 +297,18 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
 
 
 def rollout_start(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array,
-                  data0: mjx.Data | None = None) -> _Carry:
-    """The carry of one candidate at t = 0 (``data0`` default: :func:`initial_data`)."""
+                  data0: mjx.Data | None = None, scen: jax.Array | None = None) -> _Carry:
+    """The carry of one candidate at t = 0 (``data0`` default: :func:`initial_data`); with a
+    scenario row ``scen`` (:data:`SCENARIO_FIELDS`) its forward pelvis speed is offset by
+    ``scen[0]`` [m/s] and the state made consistent (``mjx.forward`` under its gravity)."""
     if abs(ctrl.dt - cfg.control_dt) > 1e-9:
         raise ValueError(f"controller dt {ctrl.dt} != sim.control_dt {cfg.control_dt}")
     d0 = initial_data(gm, cfg) if data0 is None else data0
+    if scen is not None:
+        m = gm.mjx_model
+        m = m.replace(opt=m.opt.replace(gravity=scen[5:8].astype(m.opt.gravity.dtype)))
+        iv = gm.pelvis_qvel[0]
+        d0 = mjx.forward(m, d0.replace(qvel=d0.qvel.at[iv].add(scen[0].astype(d0.qvel.dtype))))
     p_ok = jnp.all(jnp.isfinite(p))            # a non-finite parameter fails the candidate
     lm, mo = initial_fibers(gm, d0)
     return _Carry(d0, mdl.sensors(gm, d0, mo), ctrl.init(p), p_ok, p_ok, jnp.float32(cfg.duration_s),
@@ -311,11 +329,11 @@ def initial_fibers(gm: "mdl.GaitModel", d0: mjx.Data):
 
 
 def rollout_advance(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array, carry: _Carry,
-                    n_records: int):
+                    n_records: int, scen: jax.Array | None = None):
     """Continue one candidate by ``n_records`` record samples (static int):
     ``(carry, (Trajectory, aux, qpos))`` with a leading time axis of n_records. Chaining
-    advances gives exactly the samples of one longer rollout."""
-    body = _stepper(gm, ctrl, cfg, p)
+    advances gives exactly the samples of one longer rollout. ``scen``: its scenario row."""
+    body = _stepper(gm, ctrl, cfg, p, scen)
     if cfg.remat:
         body = jax.checkpoint(body)
     return jax.lax.scan(body, carry, None, length=int(n_records))
@@ -330,15 +348,16 @@ def rollout_metrics(gm: "mdl.GaitModel", cfg: SimConfig, carry: _Carry) -> Metri
 
 
 def rollout(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array,
-            data0: mjx.Data | None = None) -> RolloutResult:
-    """Simulate one candidate. ``p``: full controller parameter vector (ctrl.spec.n_all,).
+            data0: mjx.Data | None = None, scen: jax.Array | None = None) -> RolloutResult:
+    """Simulate one candidate. ``p``: full controller parameter vector (ctrl.spec.n_all,);
+    ``scen``: a scenario row (:data:`SCENARIO_FIELDS`; None = the config's own).
 
     Returns a :class:`RolloutResult` whose trajectory has ``n_records`` samples.
     Pure: same inputs give the same outputs.
     """
     n_rec = cfg.counts(gm.timestep)[0]
-    c = rollout_start(gm, ctrl, cfg, p, data0)
-    c, (traj, aux, qpos) = rollout_advance(gm, ctrl, cfg, p, c, n_rec)
+    c = rollout_start(gm, ctrl, cfg, p, data0, scen)
+    c, (traj, aux, qpos) = rollout_advance(gm, ctrl, cfg, p, c, n_rec, scen)
     return RolloutResult(traj, aux, rollout_metrics(gm, cfg, c), qpos)
 
 

@@ -227,7 +227,41 @@ class OptimizerSection(Section):
     refine_perturb_scale: float = key(0.0, "their scale [z units]; 0 = the class's", range=(0.0, 10.0))
     refine_remat: bool = key(True, "the refinement's rollouts use sim.remat (memory of reverse mode)")
     max_wall_s: float = key(0.0, "> 0: end the search (normally) after this many seconds of this run")
+    islands: int = key(1, "independent CMA-ES islands searched in one batch (mjxgait.portfolio); "
+                          "the sweep runs one", positive=True, range=(1, 4096))
+    island_overrides: tuple[FrozenTable, ...] = key([], "tables cycled over the islands: init, sigma_init, target_speed, "
+                                      "speed_band, weights (keys that leave the compiled shapes alone)")
+    verify_every: int = key(1, "portfolio: generations between re-evaluations of the islands' proposed bests",
+                            positive=True, range=(1, 10**6))
+    verify_tol: float = key(0.02, "portfolio: a proposed best reproduces if re-evaluated alone and under the "
+                                  "scenarios it scores at least its batch score minus this", range=(0.0, None))
+    verify_alone: bool = key(True, "portfolio: re-simulate each proposal alone (one at a time); false = all "
+                                   "proposals in one verification batch (a GPU: K x S rows in one rollout)")
     fidelity: FidelitySection = section(FidelitySection, "multi-fidelity stages")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for i, t in enumerate(self.island_overrides):
+            if not isinstance(t, Mapping):
+                raise ValueError(f"optimizer.island_overrides[{i}] must be a table, got {t!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ScenariosSection(Section):
+    """``[scenarios]``: the extra scenarios each candidate is scored under beside the nominal
+    start (mjxgait.scenario.scenarios), and how the scores combine."""
+    KEY: ClassVar[str] = "scenarios"
+    extra: tuple[FrozenTable, ...] = key([], "tables of name, speed_offset / init_speed [m/s], push_force [N], push_duration_s, "
+                           "push_start_s, push_interval_s [s], slope_deg; [] = the nominal start only")
+    reduce: str = key("min", "fitness over nominal + extra: the min, the mean, or weighted (nominal_weight "
+                             "x nominal + the rest x the mean of the extra)", choices=("min", "mean", "weighted"))
+    nominal_weight: float = key(0.5, "the nominal run's weight of reduce = weighted", range=(0.0, 1.0))
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for i, t in enumerate(self.extra):
+            if not isinstance(t, Mapping):
+                raise ValueError(f"scenarios.extra[{i}] must be a table, got {t!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -254,6 +288,7 @@ class ConfigSchema(Section):
     mlr: MLRSection = section(MLRSection, "the MLR drive")
     objective: ObjectiveSection = section(ObjectiveSection, "the fitness")
     optimizer: OptimizerSection = section(OptimizerSection, "the search")
+    scenarios: ScenariosSection = section(ScenariosSection, "the robustness scenarios")
     output: OutputSection = section(OutputSection, "the report")
 
 

@@ -84,24 +84,27 @@ class Experiment:
         return self.spec.load(p) if p.is_file() else self.spec.defaults(free_only=True)
 
     # -- rollout and scoring ----------------------------------------------------------------
-    def rollout(self, theta, data0=None):
+    def rollout(self, theta, data0=None, scen=None):
         """Batched rollout (vmap; pure; jit it). theta: (B, n_free); ``data0``: one start
-        state for every candidate (default the config's standing start). With ``sim.chunk``
-        > 0 a larger batch runs ``chunk`` candidates at a time (``lax.map``), bounding memory."""
+        state for every candidate (default the config's standing start); ``scen``: one
+        scenario row for every candidate (:data:`mjxgait.body.sim.SCENARIO_FIELDS`, see
+        :mod:`mjxgait.scenario.scenarios`; None = the config's own). With ``sim.chunk`` > 0 a
+        larger batch runs ``chunk`` candidates at a time (``lax.map``), bounding memory."""
         P = self.expand(jnp.asarray(theta, jnp.float32))
-        one = functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg, data0=data0)
+        one = functools.partial(sim.rollout, self.gm, self.ctrl, self.sim_cfg, data0=data0, scen=scen)
         c = int(self.cfg.sim.chunk)
         return map_chunked(one, P, c)
 
     def score(self, res: sim.RolloutResult, smooth_temperature: float | None = None,
-              skip_s: float | None = None):
+              skip_s: float | None = None, obj: "objectives.ObjectiveRows | None" = None):
         """(fitness (B,), terms dict of (B,)). Failed candidates get NaN fitness (the
         optimiser gives them its worst value). ``skip_s``: override of objective.skip_s
-        (partial trajectories of :mod:`mjxgait.search.fidelity`)."""
+        (partial trajectories of :mod:`mjxgait.search.fidelity`); ``obj``: per-candidate
+        weights and targets (a portfolio's islands: :mod:`mjxgait.scenario.portfolio_problem`)."""
         fit, terms = objectives.evaluate(
             res.traj, self.cfg.objective, dt=self.sim_cfg.record_dt, reference=self.reference,
             signals=self.signals, periods=self.periods, skip_s=skip_s,
-            smooth_temperature=smooth_temperature, fail_fitness=jnp.nan, **self.cost_kw)
+            smooth_temperature=smooth_temperature, fail_fitness=jnp.nan, rows=obj, **self.cost_kw)
         failed = res.metrics.failed
         terms = dict(terms, failed=failed.astype(jnp.float32))
         return jnp.where(failed, jnp.nan, fit), terms
@@ -122,16 +125,15 @@ class Experiment:
 
     def start_scores(self, theta):
         """Fitness (S, B) and terms {k: (S, B)} of each candidate from each perturbed start:
-        the config's standing start with its forward pelvis speed offset by
-        :meth:`start_offsets` (then ``mjx.forward``); ``lax.map`` over the starts of a vmap
+        the nominal scenario row (:func:`mjxgait.scenario.scenarios.scenario_rows`) with its
+        start speed offset by :meth:`start_offsets`; ``lax.map`` over the starts of a vmap
         over the candidates (one compiled rollout)."""
-        from mujoco import mjx
-        d0 = sim.initial_data(self.gm, self.sim_cfg)
-        iv = self.gm.pelvis_qvel[0]
+        from mjxgait.scenario.scenarios import scenario_rows
+        row0 = jnp.asarray(scenario_rows(self.cfg.with_({"scenarios.extra": []}),
+                                         np.asarray(self.gm.mj_model.opt.gravity), 0.0)[1][0])
 
         def one_start(dv):
-            d = mjx.forward(self.gm.mjx_model, d0.replace(qvel=d0.qvel.at[iv].add(dv)))
-            return self.score(self.rollout(theta, data0=d))
+            return self.score(self.rollout(theta, scen=row0.at[0].set(dv)))
 
         return jax.lax.map(one_start, jnp.asarray(self.start_offsets(), jnp.float32))
 
@@ -168,7 +170,7 @@ class Experiment:
             c, (tr, _, _) = sim.rollout_advance(gm, ctrl, cfg, p, c, n)
             return c, tr
 
-        def score(carry, traj, n, last):
+        def score(carry, traj, n, last, p=None):
             metrics = jax.vmap(lambda c: sim.rollout_metrics(gm, cfg, c))(carry)
             res = sim.RolloutResult(traj, {}, metrics, None)
             return self.score(res, skip_s=None if last else min(skip0, 0.25 * n * rdt))
@@ -204,10 +206,10 @@ class Experiment:
 
 def reduce_starts(fits, terms, how: str = "min"):
     """(S, B) fitness and {k: (S, B)} terms -> (B,) fitness (min or mean over the starts,
-    NaN where any start failed or is NaN) and {k: (B,)} (means; ``failed``: any)."""
-    failed = jnp.any(terms["failed"] > 0, axis=0) | jnp.any(jnp.isnan(fits), axis=0)
-    red = {"min": jnp.min, "mean": jnp.mean}[how]
-    fit = jnp.where(failed, jnp.nan, red(jnp.where(jnp.isnan(fits), 0.0, fits), axis=0))
+    NaN where any start failed or is not finite: :func:`mjxgait.scenario.scenarios.reduce_scores`)
+    and {k: (B,)} (means; ``failed``: any)."""
+    from mjxgait.scenario.scenarios import reduce_scores
+    fit, failed = reduce_scores(fits, terms["failed"] > 0, how)
     out = {k: jnp.mean(v, axis=0) for k, v in terms.items()}
     out["failed"] = failed.astype(jnp.float32)
     return fit, out

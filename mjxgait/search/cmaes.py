@@ -216,6 +216,39 @@ def evaluate(fitness_fn: Callable, theta, chunk: int | None, per_candidate: bool
     return fit, failed | ~jnp.isfinite(fit), terms
 
 
+def ask(es, params, state: OptState, key):
+    """The ask half of a generation: ``key`` splits into (ask, tell) keys; returns ``z (pop,
+    n_free)`` (unbounded), the asked evosax state and the tell key. Pure; shared by
+    :func:`make_generation` and the islands (:mod:`mjxgait.search.islands`), so one island's
+    generation is exactly one separate run's."""
+    k_ask, k_tell = jax.random.split(key)
+    z, es_asked = es.ask(k_ask, state.es, params)
+    return z, es_asked, k_tell
+
+
+def tell(es, params, box, state: OptState, es_asked, z, theta, fit, failed, terms, k_tell):
+    """The tell half: failed candidates get the generation's worst finite fitness, a
+    generation with no success leaves the CMA state as it was, the best so far is updated.
+    ``theta = box(z) (pop, n_free)``, ``fit``/``failed (pop,)``, ``terms`` {name: (pop,)}.
+    Returns ``(OptState, GenStats)``."""
+    ok = ~failed
+    any_ok = jnp.any(ok)
+    worst = jnp.min(jnp.where(ok, fit, jnp.inf))
+    clean = jnp.where(ok, fit, jnp.where(any_ok, worst, 0.0))
+    es_told, _ = es.tell(k_tell, z, -clean, es_asked, params)      # evosax minimises
+    es_new = jax.tree.map(lambda new, old: jnp.where(any_ok, new, old), es_told, state.es)
+    masked = jnp.where(ok, fit, -jnp.inf)
+    i = jnp.argmax(masked)
+    better = masked[i] > state.best_fitness
+    best_theta = jnp.where(better, theta[i], state.best_theta)
+    best_fit = jnp.where(better, masked[i], state.best_fitness)
+    n_ok = jnp.sum(ok)
+    mean = jnp.where(any_ok, jnp.sum(jnp.where(ok, fit, 0.0)) / jnp.maximum(n_ok, 1), jnp.nan)
+    stats = GenStats(masked[i], mean, jnp.sum(failed).astype(jnp.int32), best_theta, best_fit,
+                     es_new.std, box(es_new.mean), theta, fit, failed, terms)
+    return OptState(es_new, best_theta, best_fit), stats
+
+
 def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
                     population: int | None = None, per_candidate: bool = False,
                     mesh: Mesh | None = None):
@@ -240,26 +273,10 @@ def make_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *,
     evaluate_pop = evaluate_all if mesh is None else sharding.block_evaluate(evaluate_all, mesh.size)
 
     def generation(state: OptState, key):
-        k_ask, k_tell = jax.random.split(key)
-        z, es_asked = es.ask(k_ask, state.es, params)
+        z, asked, k_tell = ask(es, params, state, key)
         theta = box(z)
         fit, failed, terms = evaluate_pop(theta)
-        ok = ~failed
-        any_ok = jnp.any(ok)
-        worst = jnp.min(jnp.where(ok, fit, jnp.inf))
-        clean = jnp.where(ok, fit, jnp.where(any_ok, worst, 0.0))
-        es_told, _ = es.tell(k_tell, z, -clean, es_asked, params)      # evosax minimises
-        es_new = jax.tree.map(lambda new, old: jnp.where(any_ok, new, old), es_told, state.es)
-        masked = jnp.where(ok, fit, -jnp.inf)
-        i = jnp.argmax(masked)
-        better = masked[i] > state.best_fitness
-        best_theta = jnp.where(better, theta[i], state.best_theta)
-        best_fit = jnp.where(better, masked[i], state.best_fitness)
-        n_ok = jnp.sum(ok)
-        mean = jnp.where(any_ok, jnp.sum(jnp.where(ok, fit, 0.0)) / jnp.maximum(n_ok, 1), jnp.nan)
-        stats = GenStats(masked[i], mean, jnp.sum(failed).astype(jnp.int32), best_theta, best_fit,
-                         es_new.std, box(es_new.mean), theta, fit, failed, terms)
-        return OptState(es_new, best_theta, best_fit), stats
+        return tell(es, params, box, state, asked, z, theta, fit, failed, terms, k_tell)
 
     fn = sharding.jit_generation(generation, mesh)
     fn.population = pop

@@ -54,15 +54,23 @@ def _cat(a, b):
     return jax.tree_util.tree_map(lambda x, y: jnp.concatenate([x, y], axis=1), a, b)
 
 
-def staged(P, *, start, advance, score, alive, bounds, sizes, record_dt):
+def staged(P, *, start, advance, score, alive, bounds, sizes, record_dt, groups: int = 1):
     """The staged evaluation on any dynamics (testable without MJX).
 
-    P (B, n) full parameter vectors; ``start(p) -> carry`` and ``advance(p, carry, n) ->
-    (carry, traj)`` per candidate (vmapped here), traj a pytree with time on axis 0;
-    ``score(carry_batch, traj_batch (B_i, t, ...), n_samples, last) -> (fit, terms)``;
-    ``alive(carry_batch) -> (B_i,) bool``; bounds: stage ends in samples; sizes: batch per
-    stage."""
+    P (B, ...) per-candidate inputs (full parameter vectors, or blocks of them); ``start(p) ->
+    carry`` and ``advance(p, carry, n) -> (carry, traj)`` per candidate (vmapped here), traj a
+    pytree with time on axis 0; ``score(carry_batch, traj_batch (B_i, t, ...), n_samples,
+    last, P_i) -> (fit, terms)`` with ``P_i`` the surviving candidates' inputs; ``alive(carry_batch)
+    -> (B_i,) bool``; bounds: stage ends in samples; sizes: batch per stage (per group).
+
+    ``groups`` > 1: the batch is ``groups`` equal blocks (the islands of a portfolio), ranked
+    and cut separately: each keeps its own best ``sizes[i]`` at stage ``i``, and its eliminated
+    candidates rank below its own survivors (the module docstring's rule, per group)."""
     B = P.shape[0]
+    G = int(groups)
+    if B % G:
+        raise ValueError(f"staged: batch {B} does not split into {G} groups")
+    n_g = B // G
     S = len(bounds)
     idx = jnp.arange(B)
     carry, traj, prev = jax.vmap(start)(P), None, 0
@@ -72,7 +80,7 @@ def staged(P, *, start, advance, score, alive, bounds, sizes, record_dt):
         carry, tr = jax.vmap(lambda p, c, n=nb - prev: advance(p, c, n))(P[idx], carry)
         traj = tr if traj is None else _cat(traj, tr)
         last = i == S - 1
-        fit, terms = score(carry, traj, nb, last)
+        fit, terms = score(carry, traj, nb, last, P[idx])
         terms = dict(terms, sim_s=jnp.full(fit.shape, nb * record_dt, jnp.float32),
                      stage=jnp.full(fit.shape, i + 1.0, jnp.float32))
         if terms_out is None:
@@ -83,18 +91,31 @@ def staged(P, *, start, advance, score, alive, bounds, sizes, record_dt):
             break
         ok = jnp.isfinite(fit)
         group = jnp.where(ok, jnp.where(alive(carry), 0, 1), 2)       # alive, fallen, failed
-        order = jnp.lexsort((-jnp.where(ok, fit, 0.0), group))
-        keep_pos, drop_pos = order[: sizes[i + 1]], order[sizes[i + 1]:]
-        n_drop = drop_pos.shape[0]
+        m = fit.shape[0] // G                                           # current size per group
+        k_keep = max(1, sizes[i + 1] // G) if G > 1 else sizes[i + 1]
+        order = jax.vmap(lambda f, g: jnp.lexsort((-f, g)))(
+            jnp.where(ok, fit, 0.0).reshape(G, m), group.reshape(G, m))
+        order = order + (jnp.arange(G) * m)[:, None]
+        keep_pos, drop_pos = order[:, :k_keep].reshape(-1), order[:, k_keep:].reshape(-1)
+        n_drop = m - k_keep
         band = 0.5 * (1.0 - jnp.arange(n_drop, dtype=jnp.float32) / max(n_drop, 1))
+        band = jnp.tile(band, G)
         elim.append((idx[drop_pos], jnp.where(ok[drop_pos], band - 1.0 - (S - 2 - i), jnp.nan)))
         terms_out = {k: v.at[idx[drop_pos]].set(terms[k][drop_pos]) for k, v in terms_out.items()}
         idx, carry, traj, prev = idx[keep_pos], _take(carry, keep_pos), _take(traj, keep_pos), nb
-    final = fit_out[idx]
-    f0 = jnp.where(jnp.any(jnp.isfinite(final)), jnp.nanmin(final), 0.0)
+    final = fit_out[idx].reshape(G, -1)
+    f0 = jnp.where(jnp.any(jnp.isfinite(final), axis=1), jnp.nanmin(jnp.where(jnp.isfinite(final), final, jnp.nan),
+                                                                   axis=1), 0.0)       # per group
     for where, rel in elim:
-        fit_out = fit_out.at[where].set(f0 + rel)
+        fit_out = fit_out.at[where].set(f0[where // n_g] + rel)
     return fit_out, terms_out
+
+
+def group_sizes(population: int, keep, groups: int = 1) -> tuple[int, ...]:
+    """:func:`stage_sizes` for a batch of ``groups`` equal groups cut separately: every
+    group keeps ``ceil(keep_i * population / groups)``; the totals per stage."""
+    per = stage_sizes(population // groups, keep)
+    return tuple(groups * s for s in per)
 
 
 def simulated_seconds(population: int, duration_s: float, stages_s=(), keep=()) -> float:

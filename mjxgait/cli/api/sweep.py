@@ -75,6 +75,11 @@ def run_sweep(config=None, out=None, *, sets=(), resume: bool = False, progress:
             raise ConfigError(str(e)) from None
     else:
         cfg = resolve_config(config, sets, over)
+    if cfg.optimizer.islands > 1 or cfg.scenarios.extra:
+        raise ConfigError(f"{cfg.name}: optimizer.islands = {cfg.optimizer.islands} and scenarios.extra "
+                          f"({len(cfg.scenarios.extra)} scenarios) are portfolio settings that sweep does not "
+                          f"use; run python -m mjxgait.portfolio {cfg.name}, or --set optimizer.islands=1 "
+                          f"--set scenarios.extra=[]")
     cma = cma_config(cfg)
     if resume and saved.get("config") != cma.fingerprint():
         raise ConfigError(f"--resume {out}: the checkpoint was written with other optimizer settings "

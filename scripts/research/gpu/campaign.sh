@@ -1,27 +1,40 @@
 #!/usr/bin/env bash
-# The GPU campaign of issue 26: every pending GPU measurement in three parts, one device call
-# each (<= 540 s of the 600-s limit, wheel install and compiles included; <= 8 files each).
+# The GPU campaign of issue 26: the pending GPU measurements in parts 1 and 3 (part 2 has
+# moved to scripts/research/gpu/portfolio.sh), one device call each (<= 540 s of the 600-s
+# limit, wheel install and compiles included; <= 8 files each).
 #
 #   bash scripts/research/gpu/campaign.sh PART OUTDIR [--dry-run]        PART = 1, 2 or 3
 #
 # On the device machine, from the repo root, with carry [".wheels"] (scripts/research/gpu_setup.sh
 # installs them; the image has jax 0.11.2 and Python 3.12). The device command line:
 #   bash scripts/research/gpu/campaign.sh 1 "$OUT"
-# (likewise 2 and 3; environment settings below go in front, e.g. P2_POP=16384 bash ...).
+# (likewise 3; environment settings below go in front, e.g. ONLY=stages_human_walk bash ...).
 #
-#   Part 1  profile and guard: python -m mjxgait.bench on human_walk and on the bench default
-#           (muscle8 + harness) at 4,096 / 16,384 / 65,536 with the open- and closed-loop
-#           MuJoCo C peers on all host cores; --profile-stages of human_walk at 16,384; the
-#           accuracy guard of human_walk at 1 ms and at 2 ms (2-ms control tick), side by
-#           side (no timing is reported from them). Files: bench_human_walk.json,
-#           stages_human_walk.json, guard_human_walk_1ms.json, guard_human_walk_2ms.json,
-#           bench_default.json.
-#   Part 2  time to a human-like gait (scripts/research/gpu/time_to_gait.py): human_walk from the
-#           published Geyer & Herr gains (optimizer.init = "defaults"), multi-fidelity vs
-#           plain CMA-ES, seeds P2_SEEDS, population P2_POP (take the best batch of part 1),
-#           until the generation's best passes >= 15 of the 20 core bands on the CPU
-#           re-simulation; the time left is split evenly over the runs. Files:
-#           time_to_gait.json, time_to_gait.md.
+#   Part 1  profile and guard, in order of importance, each step's timeout budgeted from its
+#           costs: 45 s of compile per distinct batch size per program (about 44 s measured
+#           on the H200; CAMPAIGN_COMPILE_S), plus estimates of the start-up (~20 s), the
+#           timed rollouts (~10 s) and the C peers (~35 s):
+#           1. bench_human_walk: python -m mjxgait.bench on human_walk at 4,096 / 16,384 with
+#              the open-loop C peer (4,096 x 1 s) and the closed-loop C peer (1,024 x 0.2 s)
+#              on all host cores (155 s);
+#           2. guard_1ms, guard_2ms: the accuracy guard of human_walk at 1 ms and at 2 ms
+#              (2-ms control tick), side by side (no timing is reported from them; 130 s);
+#           3. bench_default: the bench default (muscle8 + harness) at 16,384 with both C
+#              peers (110 s);
+#           4. stages_human_walk: --profile-stages of human_walk at 16,384 (about 40
+#              programs: an estimated ~300 s), started only with >= 240 s left, so a full
+#              part-1 call most likely records it as skipped; it gets its own call:
+#              ONLY=stages_human_walk bash scripts/research/gpu/campaign.sh 1 "$OUT".
+#           Files: bench_human_walk.json, guard_human_walk_1ms.json,
+#           guard_human_walk_2ms.json, bench_default.json, stages_human_walk.json (the last
+#           only when that step runs).
+#           Why: on a real H200 every step of the earlier part 1 timed out: each batch's
+#           compile took about 44 s, so bench_human_walk (4,096 / 16,384 / 65,536, then the
+#           closed-loop C peer at 4,096 x 0.5 s) did not finish within its 175-s timeout.
+#   Part 2  moved: the time to a human-like gait is measured by the portfolio runbook,
+#           scripts/research/gpu/portfolio.sh (issue 33). Part 2 prints that pointer and
+#           exits 0 (no setup, no GPU work); campaign_2.json records one step, time_to_gait,
+#           with status "moved". Files: campaign_2.json, part2.log.
 #   Part 3  the gradient study cells that never ran (scripts/research/gradient_study.py):
 #           human_walk_cpg@1s, @2s, @5s and single_joint@2s, the two configs side by side
 #           (P3_PARALLEL=1: their compiles overlap on the host cores; wall times then share
@@ -30,7 +43,8 @@
 #
 # Every step runs under `timeout`, capped by the part's deadline (CAMPAIGN_BUDGET_S, default
 # 540 s from the script's start, setup included); a failed or timed-out step is recorded
-# and the next one runs. OUTDIR/campaign_PART.json lists each step's status, rc, seconds and
+# and the next one runs; a step with NEED_S (not scaled) is skipped, not started, when less
+# than that is left. OUTDIR/campaign_PART.json lists each step's status, rc, seconds and
 # files (rewritten after every step); OUTDIR/partPART.log holds the output.
 # --dry-run: the same steps and files at tiny sizes on the CPU (no wheel install; Python
 # from .venv when present; JAX_PLATFORMS=cpu): the check that this script works.
@@ -38,8 +52,8 @@
 # Environment: ONLY=step,step (run only these steps; names in campaign_PART.json),
 # CAMPAIGN_BUDGET_S, CAMPAIGN_TIMEOUT_SCALE (factor on every step's timeout; 8 in a dry
 # run), CAMPAIGN_STEP_TIMEOUT_S (cap on every step's timeout),
+# CAMPAIGN_COMPILE_S (seconds of compile budgeted per program and batch size, default 45),
 # CAMPAIGN_PYTHON (the interpreter), GPU_SETUP=none (skip the wheels),
-# P2_POP (default 4096), P2_SEEDS (0,1,2), P2_METHODS (mf,cma), P2_CHECK_EVERY (1),
 # P3_PARALLEL (1), STUDY_ARGS (default "--seeds 10 --K 8 --steps 4 --ref-pairs 200").
 #
 # DEVICE ETIQUETTE (also in docs/performance.md, "Device etiquette"). The device lent a
@@ -52,7 +66,7 @@
 #      says "no new device machine is lent at present" is final for the session.
 #   3. Once a machine is warm, run the parts back to back (it goes back 30 s after a call),
 #      part 1 first; give it back when done. Put the rest of the session into CPU work
-#      (docs, the CPU time-to-gait run, tests), not into more attempts.
+#      (docs, CPU runs, tests), not into more attempts.
 set -u
 part=${1:-}; out=${2:-}
 dry=0; [ "${3:-}" = "--dry-run" ] && dry=1
@@ -82,8 +96,7 @@ write_summary() {                # rewritten after every step: a cut-off part ke
  "started": $(jstr "$(date -u -d @$T0 +%Y-%m-%dT%H:%M:%SZ)"), "wall_s": $(( $(date +%s) - T0 )),
  "host": $(jstr "$(hostname)"), "gpu": $(jstr "$GPU_NAME"), "python": $(jstr "$PY"),
  "commit": $(jstr "$(git rev-parse --short HEAD 2>/dev/null || echo unknown)"),
- "settings": {"P2_POP": $(jstr "${P2_POP:-}"), "P2_SEEDS": $(jstr "${P2_SEEDS:-}"),
-   "P2_METHODS": $(jstr "${P2_METHODS:-}"), "P3_PARALLEL": $(jstr "${P3_PARALLEL:-}"),
+ "settings": {"CAMPAIGN_COMPILE_S": $(jstr "${COMPILE_S:-}"), "P3_PARALLEL": $(jstr "${P3_PARALLEL:-}"),
    "STUDY_ARGS": $(jstr "${STUDY_ARGS:-}"), "ONLY": $(jstr "${ONLY:-}")},
  "steps": [$STEPS],
  "files": [$files]}
@@ -120,11 +133,16 @@ finish() {
 }
 
 # starts NAME TIMEOUT FILES: 0 if the step is to run now (sets T), else records it as skipped;
-# KEEP_S (default 0) seconds before the deadline are kept for the steps after it
+# KEEP_S (default 0) seconds before the deadline are kept for the steps after it; NEED_S
+# (default 15, not scaled): the least time left that the step is started with
 starts() {
   wanted "$1" || { record "$1" skipped 0 0 0 "not in ONLY" $3; return 1; }
-  local left=$((DEADLINE - $(date +%s) - RESERVE))
+  local left=$((DEADLINE - $(date +%s) - RESERVE)) need=${NEED_S:-15}
   if [ "$left" -lt 15 ]; then record "$1" skipped 0 0 "$left" "no time left before the deadline" $3; return 1; fi
+  if [ "$left" -lt "$need" ]; then
+    record "$1" skipped 0 0 "$left" "needs ${need} s, ${left} s left before the deadline; run it alone: ONLY=$1" $3
+    return 1
+  fi
   T=$(budget_for "$2" "${KEEP_S:-0}")
 }
 
@@ -168,6 +186,16 @@ wait_bg() {
   BG=""
 }
 
+# --- part 2: moved to the portfolio runbook (no setup, no GPU work) --------------------------
+if [ "$part" = 2 ]; then
+  PY=""; GPU_NAME=""
+  say "campaign part 2 has moved: the time to a human-like gait is measured by scripts/research/gpu/portfolio.sh"
+  record time_to_gait moved 0 0 0 "replaced by scripts/research/gpu/portfolio.sh" > /dev/null   # to the log
+  rm -rf "$BGDIR"
+  write_summary                  # again, so that its file list holds campaign_2.json itself
+  exit 0
+fi
+
 # --- environment ---------------------------------------------------------------------------
 GPU_NAME=""
 if [ $dry = 1 ]; then
@@ -192,9 +220,8 @@ else
   export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-/tmp/jax_cache}
   GPU_NAME=$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -n 1)
 fi
-# the settings of parts 2 and 3 (recorded in campaign_PART.json)
-if [ $dry = 1 ]; then P2_POP=${P2_POP:-4}; P2_SEEDS=${P2_SEEDS:-0}; else P2_POP=${P2_POP:-4096}; P2_SEEDS=${P2_SEEDS:-0,1,2}; fi
-P2_METHODS=${P2_METHODS:-mf,cma}; P2_CHECK_EVERY=${P2_CHECK_EVERY:-1}; P3_PARALLEL=${P3_PARALLEL:-1}
+# the settings of parts 1 and 3 (recorded in campaign_PART.json)
+COMPILE_S=${CAMPAIGN_COMPILE_S:-45}; P3_PARALLEL=${P3_PARALLEL:-1}
 STUDY_ARGS=${STUDY_ARGS:---seeds 10 --K 8 --steps 4 --ref-pairs 200}
 export GRADIENT_STUDY_CACHE=${GRADIENT_STUDY_CACHE:-/tmp/gradient_study_cache}   # never under OUTDIR
 say "campaign part $part -> $out (dry run $dry, budget $BUDGET s, python $PY, gpu ${GPU_NAME:-?})"
@@ -204,41 +231,41 @@ B="$PY -m mjxgait.bench"
 # --- part 1: profile and guard -------------------------------------------------------------
 if [ "$part" = 1 ]; then
   if [ $dry = 1 ]; then
-    BT="--batch 4 --steps 20 --reps 1 --c-batch 4 --c-closed-batch 4 --c-closed-duration 0.02"
+    HW="--batch 4 --steps 20 --reps 1 --c-batch 4 --c-closed-batch 4 --c-closed-duration 0.02"; DF=$HW
     ST="--batch 4 --stage-batch 4 --stage-steps 5 --reps 1"; G="--guard 4 --guard-duration 0.2"
   else
-    BT="--batch 4096,16384,65536 --steps 1000 --reps 1 --c-batch 4096 --c-closed-batch 4096 --c-closed-duration 0.5"
+    # the closed-loop C peer is per-core CPU work: its sim-s/s hardly depends on the batch
+    # once each core has a few dozen candidates (2-core CPU: 110 sim-s/s at 256, 121 at
+    # 1,024, 0.2 s each), so 1,024 x 0.2 s gives the figure in about a second
+    CC="--c-batch 4096 --c-closed-batch 1024 --c-closed-duration 0.2"
+    HW="--batch 4096,16384 --steps 1000 --reps 1 $CC"; DF="--batch 16384 --steps 1000 --reps 1 $CC"
     ST="--batch 16384 --stage-batch 16384 --stage-steps 300 --reps 2"; G="--guard 64 --guard-duration 2.0"
   fi
+  C=$COMPILE_S
+  # timeouts from the costs: ~20 s start-up (imports, model), C s of compile per program and
+  # batch size, the timed rollouts, the open-loop C peer (~20 s) and the closed-loop one (~15 s)
   # shellcheck disable=SC2086
-  step bench_human_walk 175 bench_human_walk.json $B --config human_walk $BT --json "$out/bench_human_walk.json"
+  step bench_human_walk $((20 + 2 * C + 10 + 20 + 15)) bench_human_walk.json $B --config human_walk $HW \
+      --json "$out/bench_human_walk.json"
+  # the two guards side by side (their compiles overlap on the host cores; no timing is
+  # reported): two programs each (the fast run and the fine reference) and the fine rollout
   # shellcheck disable=SC2086
-  step stages_human_walk 200 stages_human_walk.json $B --config human_walk --skip-mjx --profile-stages $ST \
-      --json "$out/stages_human_walk.json"
-  # the two guards side by side (their compiles overlap on the host cores; no timing is reported)
-  # shellcheck disable=SC2086
-  bg_step guard_1ms 100 guard_human_walk_1ms.json $B --config human_walk --skip-mjx --reps 1 $G \
+  bg_step guard_1ms $((20 + 2 * C + 20)) guard_human_walk_1ms.json $B --config human_walk --skip-mjx --reps 1 $G \
       --json "$out/guard_human_walk_1ms.json"
   # shellcheck disable=SC2086
-  bg_step guard_2ms 100 guard_human_walk_2ms.json $B --config human_walk --skip-mjx --reps 1 $G \
+  bg_step guard_2ms $((20 + 2 * C + 20)) guard_human_walk_2ms.json $B --config human_walk --skip-mjx --reps 1 $G \
       --set sim.timestep=0.002 --set sim.control_dt=0.002 --json "$out/guard_human_walk_2ms.json"
   wait_bg
   # shellcheck disable=SC2086
-  step bench_default 175 bench_default.json $B $BT --json "$out/bench_default.json"
-fi
-
-# --- part 2: time to a human-like gait -------------------------------------------------------
-if [ "$part" = 2 ]; then
-  if [ $dry = 1 ]; then
-    TT=(--population "$P2_POP" --seeds "$P2_SEEDS" --generations 2 --set duration_s=1.0
-        --set objective.skip_s=0.2 --set "optimizer.fidelity.stages_s=[0.5]" --set "optimizer.fidelity.keep=[0.5]")
-  else
-    TT=(--population "$P2_POP" --seeds "$P2_SEEDS")
-  fi
-  t=$(budget_for 600); [ "$t" -gt 60 ] || t=60        # the search's own budget: 25 s less
-  step time_to_gait 600 "time_to_gait.json time_to_gait.md" $PY scripts/research/gpu/time_to_gait.py human_walk \
-      --methods "$P2_METHODS" --check-every "$P2_CHECK_EVERY" --bands 15 "${TT[@]}" \
-      --total-wall-s $((t - 25)) --json "$out/time_to_gait.json" --md "$out/time_to_gait.md"
+  step bench_default $((20 + C + 10 + 20 + 15)) bench_default.json $B $DF --json "$out/bench_default.json"
+  # about 40 programs (the warm-up rollout, the pipeline replay, 22 timed ones): an estimated
+  # ~300 s on the H200, more than is left after the steps above, so it starts only with
+  # 240 s left (a full part-1 call most likely skips it: run it alone, ONLY=stages_human_walk)
+  NEED_S=240
+  # shellcheck disable=SC2086
+  step stages_human_walk 450 stages_human_walk.json $B --config human_walk --skip-mjx --profile-stages $ST \
+      --json "$out/stages_human_walk.json"
+  NEED_S=15
 fi
 
 # --- part 3: the gradient study cells ---------------------------------------------------------
