@@ -136,3 +136,40 @@ def test_sweep_refuses_portfolio_settings():
     from mjxgait import run_sweep
     with pytest.raises(ConfigError, match="portfolio settings"):
         run_sweep("human_walk_compliant_portfolio", None, progress=False)
+
+
+def test_gpu_runbook_returns_tars_resumes_and_ends(tmp_path):
+    """scripts/research/gpu/portfolio.sh with a stub interpreter (no jax): one tar and one log
+    per config, the carried tar taken as a resume, and the call ends by itself (a bare
+    ``wait`` also waited for the log's tee and hung a real H200 call to its 600-s limit)."""
+    import os
+    import shutil
+    import tarfile
+    repo = __import__("pathlib").Path(__file__).resolve().parents[1]
+    work = tmp_path / "repo"
+    shutil.copytree(repo / "scripts", work / "scripts")
+    stub = tmp_path / "py"
+    stub.write_text("#!/usr/bin/env bash\n# stub: record the arguments, make the run folder\n"
+                    "echo \"$@\" >> \"$STUB_LOG\"\n"
+                    "out=''; prev=''; for a in \"$@\"; do [ \"$prev\" = --out ] || [ \"$prev\" = --resume ] && out=$a; prev=$a; done\n"
+                    "mkdir -p \"$out\" && echo x > \"$out/summary.json\"\n")
+    stub.chmod(0o755)
+    (work / ".pfcarry").mkdir()
+    carried = tmp_path / "b"
+    (carried / "b").mkdir(parents=True)
+    (carried / "b" / "portfolio.npz").write_text("x")
+    with tarfile.open(work / ".pfcarry" / "b.tar", "w") as t:
+        t.add(carried / "b", arcname="b")
+    out = tmp_path / "out"
+    out.mkdir()
+    env = dict(os.environ, GPU_SETUP="none", PYTHON=str(stub), STUB_LOG=str(tmp_path / "args"),
+               GPU_MEM_FRACTION="0.4", PF_ROOT=str(tmp_path / "pf"))
+    r = subprocess.run(["bash", "scripts/research/gpu/portfolio.sh", str(out), "5", "a,b"], cwd=work, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["a.log", "a.tar", "b.log", "b.tar", "call.log"]
+    args = (tmp_path / "args").read_text().splitlines()
+    assert any(f"mjxgait.portfolio a --out {tmp_path / 'pf' / 'a'}" in x for x in args)
+    assert any(f"mjxgait.portfolio --resume {tmp_path / 'pf' / 'b'} --budget-s 5" in x for x in args)
+    with tarfile.open(out / "b.tar") as t:
+        assert "b/portfolio.npz" in t.getnames() and "b/summary.json" in t.getnames()

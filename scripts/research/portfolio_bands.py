@@ -10,15 +10,18 @@ found in.
 ``--config``: the config to re-simulate under (default the run's own config, with
 ``duration_s`` set and no scenarios). Prints one line per island (label, score, speed,
 bands passed, the failing ones) and writes the JSON table: per island ``label``,
-``generation`` found, ``gpu_minutes`` (the run's summed call wall time up to that
-generation), ``verdict``, ``bands_passed``, ``bands_total``, ``failing``, ``speed_m_s``, ``fell``.
+``generation`` found, ``wall_minutes`` (the run's wall time up to that generation, all
+calls, from history.csv; on the device of each call in summary.json), ``verdict``, ``bands_passed``, ``bands_total``, ``failing``, ``speed_m_s``, ``fell``.
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
 
 
 
@@ -29,6 +32,8 @@ def main(argv=None) -> int:
     ap.add_argument("--islands", default="")
     ap.add_argument("--config", default=None)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--starts", action="store_true",
+                    help="also re-simulate each distinct start mean (generation 0) of the islands")
     a = ap.parse_args(argv)
     from mjxgait.cli.common import setup_jax_env
     setup_jax_env()
@@ -40,17 +45,28 @@ def main(argv=None) -> int:
     best = json.loads((a.run / "best_params.json").read_text())["islands"]
     cfg = load_config(a.config or (a.run / "config.toml"), [f"duration_s={a.duration}", "scenarios.extra=[]"])
     ex = build_experiment(cfg)
-    calls, done, minutes = summary["calls"], 0, []
-    for c in calls:                                  # generation -> cumulative wall minutes of the calls
-        minutes.append((done + c["generations"], sum(x["wall_s"] for x in calls[:len(minutes) + 1]) / 60))
-        done += c["generations"]
+    calls = summary["calls"]
+    wall = {}                                        # generation -> cumulative wall minutes (history.csv)
+    with open(a.run / "history.csv") as f:
+        for r in csv.DictReader(f):
+            wall[int(r["generation"])] = float(r["wall_s"]) / 60
     which = [int(x) for x in a.islands.split(",") if x] or range(len(best))
-    rows = []
+    jobs = []
+    if a.starts:
+        with np.load(a.run / "portfolio.npz") as f:
+            means = json.loads(str(f["meta"]))["base_means"]
+        seen = {}
+        for k, m in enumerate(means):
+            seen.setdefault(tuple(m), k)
+        for m, k in seen.items():
+            jobs.append((k, f"start of {best[k]['label']}", None, 0, np.asarray(m, np.float32)))
     for k in which:
-        b, isl = best[k], summary["islands_result"][k]
-        if b["params"] is None:
-            continue
-        theta = ex.spec.from_dict(b["params"], allow_missing=False)
+        b = best[k]
+        if b["params"] is not None:
+            jobs.append((k, b["label"], b["score"], summary["islands_result"][k]["best_generation"],
+                         ex.spec.from_dict(b["params"], allow_missing=False)))
+    rows = []
+    for k, label, score, gen, theta in jobs:
         ev = evaluate_one(ex, theta)
         g = dict(ev["gait_summary"])
         bands = band_results(named_bands(g["acceptance"]))
@@ -58,15 +74,14 @@ def main(argv=None) -> int:
         s = dict(duration_s=float(m.duration_s), distance_m=float(m.distance_m), fell=bool(m.fell),
                  failed=bool(m.failed), fall_time_s=float(m.fall_time_s),
                  speed_m_s=float(m.distance_m) / float(m.duration_s), bands=bands)
-        gen = isl["best_generation"]
-        gpu_min = next((mn for g_end, mn in minutes if gen <= g_end), None)
-        row = dict(island=k, label=b["label"], score=b["score"], generation=gen, gpu_minutes=gpu_min,
+        row = dict(island=k, label=label, score=score, generation=gen, wall_minutes=wall.get(gen, 0.0),
                    verdict=verdict(s), bands_passed=len(bands["pass"]),
                    bands_total=sum(len(v) for v in bands.values()), failing=bands["fail"],
                    not_measurable=bands["not_measurable"], speed_m_s=s["speed_m_s"], fell=s["fell"],
                    fall_time_s=s["fall_time_s"])
         rows.append(row)
-        print(f"island {k} {b['label']}: score {b['score']:.4f}, generation {gen}: {row['verdict']}", flush=True)
+        print(f"island {k} {label}: score {score}, generation {gen} ({row['wall_minutes']:.2f} min): "
+              f"{row['verdict']}", flush=True)
     out = dict(run=str(a.run), config=cfg.name, duration_s=a.duration, device="cpu (this machine)",
                calls=[{k: c[k] for k in ("device", "generations", "wall_s")} for c in calls], islands=rows)
     if a.json is not None:

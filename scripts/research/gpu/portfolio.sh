@@ -11,7 +11,8 @@
 # python -m mjxgait.bench at that batch on the same GPU (the utilisation baseline, alone on
 # the device). Returns at most 8 files: CONFIG.tar (the run folder: checkpoint, history,
 # islands, best parameters, summary) and CONFIG.log per config, bench.json, call.log.
-# GPU_SETUP=none skips the wheels (a CPU dry run: JAX_PLATFORMS=cpu, PYTHON=.venv/bin/python).
+# GPU_SETUP=none skips the wheels (a CPU dry run: JAX_PLATFORMS=cpu, PYTHON=.venv/bin/python);
+# PF_ROOT (default /tmp/pf) is where the run folders live during the call.
 set -u
 out=$1; budget=$2; cfgs=$3; shift 3
 bench=""; [ "${1:-}" = "--bench" ] && bench=$2
@@ -29,20 +30,21 @@ if [ -n "$bench" ]; then
   echo "bench done at $((SECONDS - t0)) s"
 fi
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${GPU_MEM_FRACTION:-$(python3 -c "print(round(0.9 / $n, 2))")}
-mkdir -p /tmp/pf
+root=${PF_ROOT:-/tmp/pf}
+mkdir -p "$root"
 pids=()
 for cfg in ${cfgs//,/ }; do
   (
-    run=/tmp/pf/$cfg
+    run=$root/$cfg
     if [ -f ".pfcarry/$cfg.tar" ]; then
-      rm -rf "$run"; tar -C /tmp/pf -xf ".pfcarry/$cfg.tar"
+      rm -rf "$run"; tar -C "$root" -xf ".pfcarry/$cfg.tar"
       args=(--resume "$run")
     else
       args=("$cfg" --out "$run" ${PF_SETS:-})
     fi
     timeout -s INT -k 30 $((budget + 240)) $py -m mjxgait.portfolio "${args[@]}" --budget-s "$budget" \
       2>&1 | grep -v -i warp > "$out/$cfg.log"
-    tar -C /tmp/pf -cf "$out/$cfg.tar" "$cfg"
+    tar -C "$root" -cf "$out/$cfg.tar" "$cfg"
   ) &
   pids+=($!)
 done
