@@ -136,7 +136,7 @@ def write_files(out: Path, res, pp, best: list, summary: dict) -> None:
         w = csv.writer(f)
         w.writerow(ISLAND_COLUMNS)
         for k, m in enumerate(res.islands):
-            w.writerow([k, m["label"], m["seed"], float(pp.objectives[k, -3]), m["best_score"], m["best_batch_score"],
+            w.writerow([k, m["label"], m["seed"], round(float(pp.objectives[k, -3]), 6), m["best_score"], m["best_batch_score"],
                         m["best_generation"], m["restart"], m["proposed"], m["reproduced"]])
     (out / "best_params.json").write_text(json.dumps({"islands": best}, indent=1, allow_nan=False, default=float))
     (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False))
