@@ -39,6 +39,35 @@ def locked(names) -> bool:
     return all(have[n] == lock.get(n) for n in names)
 
 
+def cpu_id() -> str:
+    """This CPU as XLA's CPU back end compiles for it: vendor, model name and a digest of its
+    vector/FMA instruction-set flags (``/proc/cpuinfo``; ``platform.processor()`` elsewhere).
+    XLA generates different code for different CPUs, so float32 results recorded on one
+    can differ in their last bits on another."""
+    import hashlib
+    import platform
+    info = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            k, _, v = line.partition(":")
+            info.setdefault(k.strip(), v.strip())
+    except OSError:
+        return platform.processor() or platform.machine()
+    flags = sorted(f for f in info.get("flags", "").split() if f.startswith(("avx", "fma", "sse", "amx", "f16c")))
+    digest = hashlib.sha1(" ".join(flags).encode()).hexdigest()[:8]
+    return f"{info.get('vendor_id', '?')} {info.get('model name', '?')} {digest}"
+
+
+def skip_unless_recorded_here(recorded_on: str) -> None:
+    """Skip a test that compares with float bits recorded on the CPU ``recorded_on`` (a
+    :func:`cpu_id`) when this CPU is another, saying why."""
+    here = cpu_id()
+    if here != recorded_on:
+        pytest.skip(f"float bits recorded on {recorded_on!r}; this CPU is {here!r}, and XLA's CPU code "
+                    f"differs between CPUs, so the last bits may move (the behaviour is checked within one "
+                    f"run by this file's other tests)")
+
+
 def rerun_at_default_xla(request) -> bool:
     """For a test that compares with bits recorded at XLA's default optimisation level: if
     this session compiles at -O0 (:data:`FAST_COMPILE`), run the test again in a fresh pytest

@@ -196,22 +196,26 @@ def test_chunked_matches_unchunked(spec6):
         assert np.isclose(float(x.mean), float(a.mean), rtol=1e-5)
 
 
-# Recorded on main before the optimize.py split (commit 6b4c9e1; CPU, jax 0.10.2, evosax 0.3.2),
-# then re-recorded unchanged in code under the locked versions (constraints.txt, first
-# lock: mujoco 4.1.0; the old environment's float round-off differed in the last bits):
-# best fitness, best theta and final CMA mean (z) / step size, as float.hex of the float32 values.
+# The CMA trajectory of a fixed seed, recorded on the CPU RECORDED_ON (conftest.cpu_id) under
+# the locked versions at XLA's default optimisation level: best fitness, best theta and
+# final CMA mean (z) / step size, as float.hex of the float32 values. First recorded before
+# the optimize.py split (commit 6b4c9e1) on CI's CPU; re-recorded 2026-12-24 on this CPU,
+# where the old bits differ in the last place with the code of that commit too (XLA's CPU
+# code differs between CPUs). Elsewhere the test skips and test_driver_is_evosax_by_hand
+# checks the same trajectory within one run.
+RECORDED_ON = "AuthenticAMD AMD EPYC ddd3bdd8"
 PRE_SPLIT = {
-    "plain": (dict(sigma_init=0.2, population=8, generations=6, seed=7), "-0x1.5f42280000000p+9",
-              ["0x1.c590f80000000p-1", "0x1.0c8ff80000000p-1", "-0x1.1a54800000000p-3", "-0x1.040e300000000p-1",
-               "0x1.a562c00000000p+0", "0x1.35c66e0000000p+2"],
-              ["0x1.ca989e0000000p-2", "0x1.ae76520000000p-2", "0x1.206ed60000000p-1", "0x1.db7af20000000p-2",
-               "0x1.41ae840000000p-1", "0x1.0839440000000p+0"], "0x1.6393fe0000000p-3", 8),
+    "plain": (dict(sigma_init=0.2, population=8, generations=6, seed=7), "-0x1.5f426a0000000p+9",
+              ["0x1.c590100000000p-1", "0x1.0c8fe00000000p-1", "-0x1.1a4e200000000p-3", "-0x1.040de80000000p-1",
+               "0x1.a562d00000000p+0", "0x1.35c69e0000000p+2"],
+              ["0x1.ca98880000000p-2", "0x1.ae76740000000p-2", "0x1.206f020000000p-1", "0x1.db7b120000000p-2",
+               "0x1.41ae920000000p-1", "0x1.0839500000000p+0"], "0x1.6393fc0000000p-3", 8),
     "ipop": (dict(sigma_init=0.2, population=8, generations=9, seed=7, restarts=2, tol_fun=1e9, stall_generations=2),
-             "-0x1.15fb0c0000000p+7",
-             ["0x1.c102880000000p-1", "0x1.5c31b00000000p+0", "0x1.364d580000000p+0", "0x1.31b0700000000p+0",
-              "0x1.eca0000000000p+0", "0x1.9405500000000p+1"],
-             ["0x1.c788b00000000p-2", "0x1.9eaa4a0000000p-2", "0x1.c91f020000000p-2", "0x1.ca8ea80000000p-2",
-              "0x1.0a795a0000000p-1", "0x1.a542120000000p-1"], "0x1.dc892c0000000p-3", 32),
+             "-0x1.15f9220000000p+7",
+             ["0x1.c102680000000p-1", "0x1.5c31a80000000p+0", "0x1.364d400000000p+0", "0x1.31b0b00000000p+0",
+              "0x1.ec9fb00000000p+0", "0x1.9405580000000p+1"],
+             ["0x1.c788c40000000p-2", "0x1.9eaa180000000p-2", "0x1.c91f580000000p-2", "0x1.ca8ea80000000p-2",
+              "0x1.0a79560000000p-1", "0x1.a542240000000p-1"], "0x1.dc892c0000000p-3", 32),
 }
 
 
@@ -229,7 +233,8 @@ def test_trajectory_bit_identical_to_pre_split(spec6, case, request):
     others: skipped there)."""
     if jax.default_backend() != "cpu" or not _locked():
         pytest.skip("values recorded on the CPU backend under constraints.txt")
-    from conftest import rerun_at_default_xla
+    from conftest import rerun_at_default_xla, skip_unless_recorded_here
+    skip_unless_recorded_here(RECORDED_ON)
     if rerun_at_default_xla(request):
         return
     kw, best, theta, mean, std, pop = PRE_SPLIT[case]
@@ -237,6 +242,37 @@ def test_trajectory_bit_identical_to_pre_split(spec6, case, request):
     hexes = lambda a: [float(x).hex() for x in np.asarray(a, np.float32)]  # noqa: E731
     assert float(r.best_fitness).hex() == best and hexes(r.best_theta) == theta
     assert hexes(r.state.es.mean) == mean and float(r.state.es.std).hex() == std and r.population == pop
+
+
+def test_driver_is_evosax_by_hand(spec6):
+    """Within one run, on any CPU: run_cmaes is evosax's CMA-ES with the driver's key
+    schedule (``key, sub = split(key)``, then ``k_ask, k_tell = split(sub)``), the box map and
+    the fitness sign, written out by hand. To float32 rounding, not bit for bit: the driver
+    fuses ask, fitness and tell into one XLA program with its failure masks, which XLA may
+    schedule differently at its default level (seen: the step size's last bit)."""
+    from mjxgait.search.bounds import _box_maps
+    from mjxgait.search.cmaes import strategy
+    cfg = CMAConfig(**PRE_SPLIT["plain"][0])
+    es, params = strategy(cfg, spec6.n_free, cfg.population)
+    box, _ = _box_maps(cfg.bounds, jnp.asarray(spec6.lower()), jnp.asarray(spec6.upper()))
+
+    @jax.jit
+    def gen(st, key):
+        k_ask, k_tell = jax.random.split(key)
+        z, st = es.ask(k_ask, st, params)
+        f = rosenbrock(box(z))
+        st, _ = es.tell(k_tell, z, -f, st, params)
+        return st, jnp.max(f)
+
+    st, key, best = init_state(spec6, cfg).es, jax.random.PRNGKey(cfg.seed), -np.inf
+    for _ in range(cfg.generations):
+        key, sub = jax.random.split(key)
+        st, b = gen(st, sub)
+        best = max(best, float(b))
+    r = run_cmaes(rosenbrock, spec6, cfg, progress=False)
+    np.testing.assert_allclose(np.asarray(r.state.es.mean), np.asarray(st.mean), rtol=1e-5, atol=1e-6)
+    assert float(r.state.es.std) == pytest.approx(float(st.std), rel=1e-5)
+    assert r.best_fitness == pytest.approx(best, rel=1e-5)
 
 
 def test_callbacks_order_and_stop(spec6):
