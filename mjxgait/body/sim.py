@@ -159,6 +159,15 @@ SCENARIO_FIELDS = ("speed_offset", "push_force", "push_duration_s", "push_start_
                    "gravity_x", "gravity_y", "gravity_z")
 
 
+def scenario_model(gm: "mdl.GaitModel", scen: jax.Array | None):
+    """The MJX model under scenario row ``scen`` (its gravity, which is data); the model's own
+    for None."""
+    m = gm.mjx_model
+    if scen is None:
+        return m
+    return m.replace(opt=m.opt.replace(gravity=scen[5:8].astype(m.opt.gravity.dtype)))
+
+
 def push_force(push: tuple, t) -> jax.Array:
     """Horizontal pelvis force [N] at time ``t`` [s] of the protocol ``push`` = (F, duration,
     first, interval): -F (backward) during [first, first + duration), +F during the same
@@ -213,9 +222,7 @@ def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array
     one candidate with full parameter vector ``p``; ``scen``: its scenario row (:data:`SCENARIO_FIELDS`,
     None = the config's own pushes and the model's gravity)."""
     _, n_ticks, n_sub = cfg.counts(gm.timestep)
-    m = gm.mjx_model
-    if scen is not None:                           # the scenario's gravity (slope) is data
-        m = m.replace(opt=m.opt.replace(gravity=scen[5:8].astype(m.opt.gravity.dtype)))
+    m = scenario_model(gm, scen)
     act_idx = jnp.asarray(gm.muscle_act_adr)
     ctrl_idx = jnp.asarray(gm.muscle_actuator_ids)
     hcfg = cfg.harness
@@ -305,10 +312,8 @@ def rollout_start(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.
         raise ValueError(f"controller dt {ctrl.dt} != sim.control_dt {cfg.control_dt}")
     d0 = initial_data(gm, cfg) if data0 is None else data0
     if scen is not None:
-        m = gm.mjx_model
-        m = m.replace(opt=m.opt.replace(gravity=scen[5:8].astype(m.opt.gravity.dtype)))
         iv = gm.pelvis_qvel[0]
-        d0 = mjx.forward(m, d0.replace(qvel=d0.qvel.at[iv].add(scen[0].astype(d0.qvel.dtype))))
+        d0 = mjx.forward(scenario_model(gm, scen), d0.replace(qvel=d0.qvel.at[iv].add(scen[0].astype(d0.qvel.dtype))))
     p_ok = jnp.all(jnp.isfinite(p))            # a non-finite parameter fails the candidate
     lm, mo = initial_fibers(gm, d0)
     return _Carry(d0, mdl.sensors(gm, d0, mo), ctrl.init(p), p_ok, p_ok, jnp.float32(cfg.duration_s),

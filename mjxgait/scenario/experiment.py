@@ -125,12 +125,13 @@ class Experiment:
 
     def start_scores(self, theta):
         """Fitness (S, B) and terms {k: (S, B)} of each candidate from each perturbed start:
-        the nominal scenario row (:func:`mjxgait.scenario.scenarios.scenario_rows`) with its
+        the nominal scenario row (:func:`mjxgait.scenario.scenarios.nominal_row`) with its
         start speed offset by :meth:`start_offsets`; ``lax.map`` over the starts of a vmap
         over the candidates (one compiled rollout)."""
-        from mjxgait.scenario.scenarios import scenario_rows
-        row0 = jnp.asarray(scenario_rows(self.cfg.with_({"scenarios.extra": []}),
-                                         np.asarray(self.gm.mj_model.opt.gravity), 0.0)[1][0])
+        from mjxgait.body.sim import SCENARIO_FIELDS
+        from mjxgait.scenario.scenarios import nominal_row
+        row = nominal_row(self.cfg, np.asarray(self.gm.mj_model.opt.gravity))
+        row0 = jnp.asarray([row[f] for f in SCENARIO_FIELDS], jnp.float32)
 
         def one_start(dv):
             return self.score(self.rollout(theta, scen=row0.at[0].set(dv)))

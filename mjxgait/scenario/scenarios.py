@@ -70,15 +70,21 @@ def gravity_of(g: float, slope_deg: float) -> tuple[float, float, float]:
     return (-g * math.sin(s), 0.0, -g * math.cos(s))
 
 
-def scenario_rows(cfg, gravity, start_speed: float) -> tuple[tuple[str, ...], np.ndarray]:
-    """``(names (S,), rows (S, len(SCENARIO_FIELDS)) float32)``: the nominal row, then one per
-    ``scenarios.extra`` table. ``gravity``: the model's (3,) [m/s^2] (its slope included);
-    ``start_speed``: the nominal start's forward pelvis speed [m/s]."""
+def nominal_row(cfg, gravity) -> dict:
+    """The nominal scenario {field: value}: no start offset, the config's pushes
+    (``sim.push_*``; force 0 = none) and ``gravity`` (3,) [m/s^2], the model's."""
     s = cfg.sim
+    push = (s.push_force, s.push_duration_s, s.push_start_s, s.push_interval_s)
+    return dict(zip(SCENARIO_FIELDS, (0.0, *(float(x) for x in push), *(float(x) for x in gravity))))
+
+
+def scenario_rows(cfg, gravity, start_speed: float) -> tuple[tuple[str, ...], np.ndarray]:
+    """``(names (S,), rows (S, len(SCENARIO_FIELDS)) float32)``: the nominal row
+    (:func:`nominal_row`), then one per ``scenarios.extra`` table. ``gravity``: the model's
+    (3,) [m/s^2] (its slope included); ``start_speed``: the nominal start's forward pelvis
+    speed [m/s]."""
     g = float(np.linalg.norm(np.asarray(gravity, np.float64)))
-    push = (s.push_force, s.push_duration_s, s.push_start_s, s.push_interval_s) if s.push_force > 0 \
-        else (0.0, s.push_duration_s, s.push_start_s, s.push_interval_s)
-    nominal = dict(zip(SCENARIO_FIELDS, (0.0, *push, *(float(x) for x in gravity))))
+    nominal = nominal_row(cfg, gravity)
     names, rows = ["nominal"], [nominal]
     for i, t in enumerate(cfg.scenarios.extra):
         r = dict(nominal)

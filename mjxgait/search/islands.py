@@ -28,8 +28,7 @@ import numpy as np
 
 from mjxgait.core.params import ParamSpec
 from mjxgait.search.bounds import _box_maps
-from mjxgait.search.cmaes import (CMAConfig, GenStats, OptState, _strong, ask, evaluate, init_state,
-                                  next_restart, restart_mean, strategy, tell)  # noqa: F401
+from mjxgait.search.cmaes import CMAConfig, GenStats, ask, evaluate, init_state, maybe_restart, strategy, tell
 
 
 class IslandStart(NamedTuple):
@@ -128,15 +127,8 @@ def fresh_counters(cfg: CMAConfig) -> dict:
 
 def restart_island(states, k: int, stats_k: GenStats, counters: dict, spec: ParamSpec, cfg_k: CMAConfig,
                    base_mean) -> tuple:
-    """The restart rule of :func:`~mjxgait.search.cmaes.next_restart` for island ``k`` after a
-    generation (``stats_k`` its host stats): on a restart its state is a fresh
-    :func:`~mjxgait.search.cmaes.init_state` at :func:`~mjxgait.search.cmaes.restart_mean`,
-    carrying its best so far, with the same population. Returns (states, counters, restarted)."""
-    counters, restarted = next_restart(counters, float(stats_k.best), float(stats_k.sigma), spec.n_free, cfg_k)
-    if restarted:
-        one = states[k]
-        mean = restart_mean(spec, cfg_k, counters["restart"], stats_k.best_theta, stats_k.best_fitness, base_mean)
-        fresh = init_state(spec, cfg_k, theta0=mean, population=counters["population"],
-                           best=(one.best_theta, one.best_fitness))
-        states = states[:k] + [fresh] + states[k + 1:]
-    return states, counters, restarted
+    """The single run's restart rule (:func:`~mjxgait.search.cmaes.maybe_restart`) for island
+    ``k`` after a generation (``stats_k`` its host stats): on a restart its state is a fresh
+    one with the same population, carrying its best so far. Returns (states, counters)."""
+    one, counters = maybe_restart(states[k], stats_k, counters, spec, cfg_k, base_mean)
+    return states[:k] + [one] + states[k + 1:], counters

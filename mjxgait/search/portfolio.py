@@ -187,8 +187,8 @@ def run_portfolio(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, starts:
                 i = int(np.nanargmax(np.where(sk.failed, -np.inf, sk.fitness)))
                 m["pending"] = dict(theta=[float(x) for x in sk.theta[i]], batch_score=float(sk.best), generation=g)
             counters = {c: m[c] for c in ("restart", "population", "local_best", "stall")}
-            states, counters, _ = isl.restart_island(states, k, sk, counters, spec, cfgs[k],
-                                                     np.asarray(meta["base_means"][k], np.float32))
+            states, counters = isl.restart_island(states, k, sk, counters, spec, cfgs[k],
+                                                  np.asarray(meta["base_means"][k], np.float32))
             m.update(counters)
         if g % max(1, verify_every) == 0:
             verify_pending()

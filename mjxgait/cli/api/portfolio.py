@@ -78,10 +78,11 @@ def run_portfolio(config=None, out=None, *, sets=(), resume: bool = False, budge
         best = max((m["best_score"] for m in info["islands"]), default=float("nan"))
         say(f"generation {info['generation']}: {info['seconds']:.1f} s, best verified {best:.4f}")
 
+    # what a resume must match besides the CMA settings: the config, less what may change
+    # between calls (the run's length, wall time and devices)
     extra = dict(config=json.loads(json.dumps(cfg.to_dict(), default=str)), scenarios=pp.scenario_rows.tolist())
-    extra["config"]["optimizer"].pop("generations", None)
-    extra["config"]["optimizer"].pop("max_wall_s", None)
-    extra["config"]["optimizer"].pop("devices", None)
+    for key in ("generations", "max_wall_s", "devices"):
+        extra["config"]["optimizer"].pop(key, None)
     try:
         res = drive(pp.fitness_fn, ex.spec, cma, pp.starts, verify_fn=pp.verify_fn,
                     verify_every=cfg.optimizer.verify_every, verify_tol=cfg.optimizer.verify_tol,
