@@ -15,7 +15,10 @@ The subpackages are layers; each imports only from the ones listed before it:
 Importing the package changes no environment variable and selects no backend; the names
 below are imported on first use (``import mjxgait.analysis.gait`` loads neither evosax nor
 flax). The command-line mains set the compilation cache, the CPU scheduler flag and
-``MUJOCO_GL`` (:func:`mjxgait.cli.common.setup_jax_env`).
+``MUJOCO_GL`` (:func:`mjxgait.cli.common.setup_jax_env`); a call of ``run_sweep``,
+``run_simulation``, ``run_sensitivity`` or ``run_portfolio`` sets the same compilation
+cache and scheduler flag (:func:`mjxgait.cli.common.use_compile_cache`, a folder or flag the
+user set wins) unless it is given ``cache=False``.
 """
 from __future__ import annotations
 

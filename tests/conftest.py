@@ -93,9 +93,9 @@ def gait2d():
 # The longest test files first (measured on a 2-core CPU, cold cache): with
 # ``-n 2 --dist loadfile`` each worker takes the next file in collection order, so starting
 # the long ones first leaves no long file for the end, when the other worker sits idle.
-HEAVY_FIRST = ("test_notebooks.py", "test_smoke_configs.py", "test_refine_defaults.py",
+HEAVY_FIRST = ("test_shipped_params.py", "test_notebooks.py", "test_smoke_configs.py", "test_refine_defaults.py",
                "test_architectures_in_rollout.py",
-               "test_sim.py", "test_cli.py", "test_shipped_params.py", "test_muscle_rollout.py",
+               "test_sim.py", "test_cli.py", "test_muscle_rollout.py",
                "test_controller.py", "test_bench_stages.py", "test_robust.py", "test_fidelity.py",
                "test_model.py", "test_sensitivity_cli.py", "test_bench_c.py", "test_bench.py",
                "test_shipped_balance.py", "test_network.py", "test_shipped_gait.py", "test_muscle_opensim.py")

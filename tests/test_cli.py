@@ -133,7 +133,7 @@ def test_simulate_writes_strict_summary(tmp_path, capsys):
     assert simulate.main(["default", "--no-video", "--no-figures", "--out", str(out),
                           "--set", "duration_s=0.3", "--set", "objective.skip_s=0.1"]) == 0
     s = json.loads((out / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
-    assert s["params_source"].endswith("default.json") and s["wall_s"] > 0 and s["duration_s"] == pytest.approx(0.3)
+    assert s["params_source"] == "controller defaults" and s["wall_s"] > 0 and s["duration_s"] == pytest.approx(0.3)
     import mjxgait                             # the Python API: the same simulation, no files
     r = mjxgait.run_simulation("default", duration_s=0.3, objective__skip_s=0.1, progress=False,
                                figures=False, video=False)

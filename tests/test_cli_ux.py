@@ -187,15 +187,40 @@ def test_bands_name_their_measure_and_say_not_measurable():
     acc = _acceptance()
     assert acc["cadence"]["pass"] is False                 # the analysis layer: unmeasured fails
     b = named_bands(acc)
-    assert b["speed"] == {"speed_m_s": 1.2, "band": [1.0, 1.5], "result": "pass", "pass": True}
+    assert b["speed"] == {"speed_m_s": 1.2, "band": [1.0, 1.5], "result": "pass", "pass": True,
+                          "clearance": 0.4, "near_edge": False}   # min(1.2 - 1.0, 1.5 - 1.2) / 0.5
     assert b["cadence"]["result"] == "not measurable" and b["cadence"]["pass"] is None
     assert b["stance"]["result"] == "not measurable"       # one foot unmeasured, the other inside
     assert b["foot_load"]["result"] == "fail"              # a measured foot outside the band
     assert b["no_fall"] == {"fell": False, "required": False, "result": "pass", "pass": True}
     assert b["all_pass"] is False
     assert band_results(b) == {"pass": ["speed", "no_fall"], "fail": ["foot_load"],
-                               "not_measurable": ["cadence", "stance"]}
+                               "not_measurable": ["cadence", "stance"], "near_edge": []}
     json.dumps(b, allow_nan=False)
+
+
+def test_band_clearance_and_near_edge():
+    """Clearance = the smallest distance inside the band over the feet, over the band's scale
+    (two edges: its width; one edge: the edge's size); a pass closer than 2 % is near an edge."""
+    from mjxgait.analysis.gait.summary import EDGE_MARGIN, acceptance, band_scale, clearance
+    from mjxgait.output.report import band_results, named_bands, verdict
+    assert EDGE_MARGIN == 0.02
+    assert band_scale(1.0, 1.5) == 0.5 and band_scale(0.9, None) == 0.9 and band_scale(None, 0.02) == 0.02
+    assert clearance(1.2, (1.0, 1.5)) == pytest.approx(0.4)
+    assert clearance([0.95, 0.8999], (0.9, None)) == pytest.approx(-0.0001 / 0.9)   # worst foot, outside
+    assert clearance(0.01, (None, 0.02)) == pytest.approx(0.5)
+    assert clearance([0.9, None], (0.9, None)) is None
+    # the shipped human_walk_compliant's knee r on one CPU: 0.9088 passes, 0.98 % of 0.9 inside
+    b = named_bands(acceptance({"corr": {"knee": [0.9088, 0.9099], "hip": [0.95, 0.96]},
+                                "speed_m_s": 1.09, "fell": False}))
+    assert b["corr_knee"]["pass"] and b["corr_knee"]["near_edge"]
+    assert b["corr_knee"]["clearance"] == pytest.approx(0.0088 / 0.9, abs=1e-4)
+    assert not b["corr_hip"]["near_edge"] and not b["speed"]["near_edge"]   # 0.09 / 0.5 = 18 %
+    res = band_results(b)
+    assert res["near_edge"] == ["corr_knee"] and "corr_knee" in res["pass"]
+    v = verdict({"duration_s": 20.0, "distance_m": 21.8, "speed_m_s": 1.09, "fell": False, "failed": False,
+                 "fall_time_s": 20.0, "bands": res})
+    assert v == "walks 20 s (21.8 m, 1.09 m/s), 4 of 4 bands pass (1 near an edge: corr_knee)"
 
 
 def test_sweep_says_why_its_final_best_differs_and_which_way_is_better():

@@ -49,6 +49,38 @@ def test_unknown_key_suggests():
         load_config(None, ["nonsense=1"])
 
 
+@pytest.mark.parametrize("given, nearest", [
+    ("simm.push_duration_s=1", "'sim.push_duration_s'"),      # a misspelt section, the key right
+    ("simm.duration_s=1", "'duration_s'"),                    # there is no sim.duration_s: the top-level key
+    ("sim.duration_s=1", "'duration_s'"),                     # a key put in the wrong section
+    ("optimiser.population=8", "'optimizer.population'"),
+    ("optimizer.fidelity.stage_s=[1.0]", "'optimizer.fidelity.stages_s'"),
+    ("duraton_s=1", "'duration_s'"),
+    ("simm=1", "'sim'"),
+])
+def test_unknown_dotted_keys_suggest_the_nearest_full_key(given, nearest):
+    with pytest.raises(ConfigError) as e:
+        load_config(None, [given])
+    msg = str(e.value)
+    assert msg.startswith(f"--set {given}: unknown config key") and f"(did you mean {nearest}?)" in msg, msg
+    assert "\n" not in msg
+
+
+def test_a_key_with_no_near_name_lists_its_section(tmp_path):
+    with pytest.raises(ConfigError) as e:
+        load_config(None, ["sim.bogus=1"])
+    assert "'sim' has: control_dt, record_dt" in str(e.value)
+    f = tmp_path / "typo.toml"                    # the same in a file: the nearest key, file named
+    f.write_text("[simm]\npush_duration_s = 0.1\n")
+    with pytest.raises(ConfigError, match=r"typo.toml: unknown config key 'simm' \(did you mean 'sim.push_duration_s'\?\)"):
+        load_config(f)
+    from mjxgait.scenario.config import DEFAULTS, known_keys
+    keys = known_keys()
+    assert "duration_s" in keys and "sim.push_duration_s" in keys and "objective.weights" in keys
+    assert not [k for k in keys if k.startswith("objective.weights.")]        # an open table is one key
+    assert set(DEFAULTS) <= set(keys)
+
+
 @pytest.mark.parametrize("bad, msg", [
     ("optimizer.population=1.5", "integer"), ("harness.enabled=3", "true/false"),
     ("duration_s=-1", "> 0"), ("controller.arch=cpg9", "one of"), ("duration_s=nan", "finite"),

@@ -41,7 +41,7 @@ def run(tmp_path_factory):
     np.savez(d / "trajectory.npz", t=t, qpos=qpos, grf_heel=heel, grf_toe=toe,
              excitation=rng.uniform(0, 1, (T, 18)), activation=rng.uniform(0, 1, (T, 18)),
              muscle_names=np.array(MUSCLE_NAMES))
-    files = export.export_run(d)
+    files = export.export_run(d, model="gait2d")       # a synthetic run records no model
     return d, m, qpos, files
 
 

@@ -172,6 +172,15 @@ def test_no_stride_gives_nan_and_fails():
     assert not d["acceptance"]["cadence"]["pass"] and not d["acceptance"]["all_pass"]
 
 
+def test_a_run_shorter_than_a_swing_has_no_stride():
+    """5 samples (a 0.05-s run) against the 0.2-s swing an onset needs: no heel strike, no
+    crash (it failed to broadcast (5,) against (20,) before)."""
+    from mjxgait.analysis.gait.events import foot_events
+    f = jnp.asarray([0.0, 0.0, 0.5, 0.6, 0.6])
+    ev = foot_events(f, jnp.ones(5, bool), 0.01, 3)
+    assert np.asarray(ev["hs"]).tolist() == [5, 5, 5] and bool(np.asarray(ev["stance"])[-1])
+
+
 def test_reference_phase_zero_is_heel_strike():
     g = CURVES[3]
     assert g[0] < 0.08 and np.all(g[-3:] < 0.05) and g[3] > 0.15 and g[6] > 0.4    # unloaded before 0, loading after

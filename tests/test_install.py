@@ -24,7 +24,7 @@ def test_wheel_installs_and_runs_from_anywhere(tmp_path):
     subprocess.run([*pip, "install", "--no-deps", "--target", str(site), str(whl)], check=True,
                    cwd=work, capture_output=True)
     assert (site / "mjxgait" / "_assets" / "models" / "gait2d.xml").is_file()
-    assert (site / "mjxgait" / "_assets" / "sweeps" / "params" / "default.json").is_file()
+    assert (site / "mjxgait" / "_assets" / "sweeps" / "params" / "human_walk.json").is_file()
     # the installed copy only (an editable install of the repo may be on sys.path as well:
     # PYTHONPATH comes first); the current environment's dependencies
     env = dict(os.environ, PYTHONPATH=str(site), JAX_PLATFORMS="cpu")

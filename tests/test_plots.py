@@ -13,6 +13,7 @@ from mjxgait.output import plots, plots_gait
 
 def _capture(monkeypatch):
     """Collect the figures the functions save (after their layout ran), without writing."""
+    plots.plt.close("all")                      # those an earlier test kept open
     figs = []
 
     def savefig(fig, *a, **k):
@@ -165,6 +166,10 @@ def _all_figures(tmp_path):
     plots.segment_frequencies(t, np.where(t < 6, 75.0, 21.0), np.arange(1, 12.0), segs, tmp_path / "sf.png")
     plots_gait.grf_vs_reference(_gait_measures(ref, [0.0, 0.0]), ref, tmp_path / "g.png")
     plots_gait.gait_diagram(t, grf, grf, alive, tmp_path / "d.png", skip_s=1.0)
+    tw, q, act, hs, _ = _periodic_walk()
+    strides = plots_gait.stride_windows(tw, hs)
+    plots_gait.joint_angles_per_cycle(tw, q, strides, ref, tmp_path / "jc.png")
+    plots_gait.muscles_per_cycle(tw, act, act, strides, ref, tmp_path / "mc.png")
     plots_sensitivity.heatmap(["hip.a", "hip.b", "rg.sigma_s"], ["speed", "cadence"], ["m/s", "1/min"],
                               rng.normal(size=(3, 2)), np.ones((3, 2), bool), tmp_path / "h.png", title="map")
 
@@ -172,7 +177,7 @@ def _all_figures(tmp_path):
 def test_no_text_is_cut_off_at_the_figure_edge(monkeypatch, tmp_path):
     figs = _capture(monkeypatch)
     _all_figures(tmp_path)
-    assert len(figs) == 11
+    assert len(figs) == 13
     for fig in figs:
         if fig._saved_tight:
             continue
@@ -180,3 +185,152 @@ def test_no_text_is_cut_off_at_the_figure_edge(monkeypatch, tmp_path):
         w, h = fig.get_size_inches()
         assert tb.x0 >= -0.01 and tb.y0 >= -0.01 and tb.x1 <= w + 0.01 and tb.y1 <= h + 0.01, (
             [t.get_text() for t in fig.findobj(matplotlib.text.Text) if t.get_text()][:6], tb, (w, h))
+
+
+def _line(ax, label_part):
+    (ln,) = [ln for ln in ax.get_lines() if label_part in ln.get_label()]
+    return ln
+
+
+def test_vgrf_figure_shows_both_feet_of_a_symmetric_gait(monkeypatch, tmp_path):
+    """Identical right and left curves: the left one is drawn dashed and narrower over the
+    wider solid right one, and the legend says which is which."""
+    from mjxgait.analysis.reference import load_default_reference
+    figs = _capture(monkeypatch)
+    ref = load_default_reference()
+    plots_gait.grf_vs_reference(_gait_measures(ref, [0.5, 0.5]), ref, tmp_path / "g.png")
+    for ax in figs[-1].axes:
+        r, lf = _line(ax, "sim right"), _line(ax, "sim left")
+        np.testing.assert_array_equal(r.get_ydata(), lf.get_ydata())          # they coincide
+        assert r.get_linestyle() == "-" and lf.get_linestyle() == "--"
+        assert r.get_linewidth() > lf.get_linewidth() and lf.get_zorder() > r.get_zorder()
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert any("solid" in x and "right" in x for x in labels)
+        assert any("dashed" in x and "left" in x for x in labels)
+
+
+def test_vgrf_figure_says_when_no_stride_is_complete(monkeypatch, tmp_path):
+    from mjxgait.analysis.reference import load_default_reference
+    figs = _capture(monkeypatch)
+    ref = load_default_reference()
+    m = _gait_measures(ref, [np.nan, np.nan])
+    m.cycle[:], m.grf_stance[:], m.grf_peaks_bw[:] = np.nan, np.nan, np.nan      # a 2-s run: no stride
+    m.n_strides = np.array([0, 0])
+    plots_gait.grf_vs_reference(m, ref, tmp_path / "g.png")
+    notes = [t for ax in figs[-1].axes for t in ax.texts if t.get_gid() == "no_stride"]
+    assert len(notes) == 2 and all("no complete right or left stride" in t.get_text() for t in notes)
+    m.n_strides = np.array([3, 0])
+    plots_gait.grf_vs_reference(m, ref, tmp_path / "g.png")
+    assert "no complete left stride" in figs[-1].axes[0].texts[0].get_text()
+    plots_gait.grf_vs_reference(_gait_measures(ref, [0.5, 0.5]), ref, tmp_path / "g.png")
+    assert not [t for ax in figs[-1].axes for t in ax.texts if t.get_gid() == "no_stride"]
+
+
+def test_gait_diagram_legend_names_both_feet_loaded(monkeypatch, tmp_path):
+    figs = _capture(monkeypatch)
+    t = np.arange(1, 301) * 0.01
+    f = np.stack([np.sin(2 * np.pi * t) > 0, np.sin(2 * np.pi * t) < 0], 1).astype(float)
+    plots_gait.gait_diagram(t, f, 0 * f, np.ones(len(t), bool), tmp_path / "d.png")
+    labels = [x.get_text() for x in figs[-1].axes[0].get_legend().get_texts()]
+    for side in ("right", "left"):
+        assert f"{side} stance" in labels and any(x.startswith(f"{side} loaded") for x in labels), labels
+
+
+def _periodic_walk(period=1.0, dt=0.01, n_cycles=5, start=0.1):
+    """Joint angles and muscle activations that repeat exactly every ``period`` [s] after the
+    right initial contacts at start + k period (the left half a cycle later), and those
+    contacts as GaitMeasures.hs (sample indices, T = none): -> t, q (T, 6), act (T, 18), hs,
+    truth(u) -> (q_right (101, 3), q_left, act_right (101, 9)) over u = 0..1 of the cycle."""
+    T = int(round((start + n_cycles * period) / dt)) + 5
+    t = np.arange(T) * dt
+    ph_r = (t - start) / period
+    shapes = lambda ph: np.stack([0.4 * np.sin(2 * np.pi * ph) + 0.1, -0.5 * (1 - np.cos(2 * np.pi * ph)),  # noqa: E731
+                                  0.2 * np.sin(4 * np.pi * ph)], -1)
+    left = lambda ph: 0.9 * shapes(ph) - 0.05                           # noqa: E731 - the left leg differs
+    musc = lambda ph: 0.5 + 0.4 * np.cos(2 * np.pi * (ph[:, None] - np.arange(9) / 9))   # noqa: E731
+    q = np.concatenate([shapes(ph_r), left(ph_r - 0.5)], -1)
+    act = np.concatenate([musc(ph_r), 0.5 * musc(ph_r - 0.5)], -1)
+    k = 12
+    hs = np.full((2, k), T)
+    r = np.rint((start + period * np.arange(n_cycles + 1)) / dt).astype(int)
+    lf = np.rint((start + period * (0.5 + np.arange(n_cycles))) / dt).astype(int)
+    hs[0, :len(r)], hs[1, :len(lf)] = r, lf
+    u = np.linspace(0, 1, 101)
+    return t, q, act, hs, lambda: (shapes(u), left(u), musc(u))
+
+
+def test_stride_windows_are_consecutive_initial_contacts_after_the_skip():
+    t, q, act, hs, _ = _periodic_walk()
+    right, left = plots_gait.stride_windows(t, hs)
+    assert len(right) == 5 and len(left) == 4
+    np.testing.assert_allclose(right[0], (0.1, 1.1))
+    np.testing.assert_allclose(left[0], (0.6, 1.6))
+    right, left = plots_gait.stride_windows(t, hs, skip_s=1.0)
+    assert len(right) == 4 and len(left) == 3
+    assert right[0][0] == pytest.approx(1.1) and left[0][0] == pytest.approx(1.6)
+
+
+def test_joint_angles_per_cycle_mean_is_the_known_cycle(monkeypatch, tmp_path):
+    """Ground truth: a trajectory that repeats exactly each stride has the repeating cycle as
+    its per-cycle mean (each leg from its own initial contact) and no spread."""
+    from mjxgait.analysis.reference import load_default_reference
+    figs = _capture(monkeypatch)
+    t, q, act, hs, truth = _periodic_walk()
+    ref = load_default_reference()
+    plots_gait.joint_angles_per_cycle(t, q, plots_gait.stride_windows(t, hs), ref, tmp_path / "j.png")
+    qr, ql, _ = truth()
+    axes = figs[-1].axes
+    assert [ax.get_title() for ax in axes] == ["hip", "knee", "ankle"]
+    for j, ax in enumerate(axes):
+        lines = {ln.get_gid(): ln for ln in ax.get_lines()}
+        np.testing.assert_allclose(lines["mean_right"].get_xdata(), np.linspace(0, 100, 101))
+        np.testing.assert_allclose(lines["mean_right"].get_ydata(), np.degrees(qr[:, j]), atol=1e-9)
+        np.testing.assert_allclose(lines["mean_left"].get_ydata(), np.degrees(ql[:, j]), atol=1e-9)
+        assert "%" in ax.get_xlabel() and "initial contact" in ax.get_xlabel()
+        band = ax.collections[0].get_paths()[0].vertices[:, 1]           # the human mean ± SD
+        k = ref.index(("hip_r", "knee_r", "ankle_r")[j])
+        assert band.max() == pytest.approx(np.degrees(np.max(ref.mean[k] + ref.std[k])), rel=1e-5)
+    labels = [x.get_text() for x in axes[0].get_legend().get_texts()]
+    assert "human mean ± SD" in labels and any("5 strides" in x and "right" in x for x in labels)
+    assert not [x for ax in axes for x in ax.texts if x.get_gid() == "no_stride"]
+
+
+def test_muscles_per_cycle_mean_and_the_human_emg_timing(monkeypatch, tmp_path):
+    from mjxgait.analysis.reference import load_default_reference
+    from mjxgait.core.types import MUSCLES_PER_LEG
+    figs = _capture(monkeypatch)
+    t, q, act, hs, truth = _periodic_walk()
+    ref = load_default_reference()
+    plots_gait.muscles_per_cycle(t, act, act, plots_gait.stride_windows(t, hs), ref, tmp_path / "m.png")
+    _, _, ar = truth()
+    axes = np.array(figs[-1].axes).reshape(9, 2)
+    for i, mus in enumerate(MUSCLES_PER_LEG):
+        for leg, side in enumerate(("right", "left")):
+            ax = axes[i, leg]
+            mean = {ln.get_gid(): ln for ln in ax.get_lines()}[f"mean_{side}"]
+            np.testing.assert_allclose(mean.get_ydata(), (1.0, 0.5)[leg] * ar[:, i], atol=1e-9)
+            on = [c for c in ax.collections if c.get_gid() == "emg_on"]
+            assert len(on) == (f"emg.{mus}_r" in ref.signal_names)
+    assert axes[0, 0].get_title() == "right leg (5 strides)" and "initial contact" in axes[-1, 1].get_xlabel()
+
+
+def test_emg_on_intervals_of_an_envelope():
+    env = np.array([0.0, 0.1, 0.5, 1.0, 0.4, 0.1, 0.0, 0.0, 0.35, 0.2])      # 10 % a sample
+    np.testing.assert_allclose(plots_gait.emg_on_intervals(env, 0.3), [(20, 30), (80, 10)])
+    np.testing.assert_allclose(plots_gait.emg_on_intervals(np.roll(env, -3), 0.5), [(0, 10), (90, 10)])
+
+
+def test_per_cycle_figures_say_when_no_stride_is_complete(monkeypatch, tmp_path):
+    from mjxgait.analysis.reference import load_default_reference
+    figs = _capture(monkeypatch)
+    t, q, act, hs, _ = _periodic_walk(n_cycles=1)
+    hs[:, 1:] = len(t)                                         # one contact per foot: no stride
+    ref = load_default_reference()
+    strides = plots_gait.stride_windows(t, hs)
+    assert strides == [[], []]
+    plots_gait.joint_angles_per_cycle(t, q, strides, ref, tmp_path / "j.png")
+    plots_gait.muscles_per_cycle(t, act, act, strides, ref, tmp_path / "m.png")
+    j, m = figs[-2:]
+    assert len([x for ax in j.axes for x in ax.texts if x.get_gid() == "no_stride"]) == 3
+    assert [x for x in m.texts if x.get_gid() == "no_stride"]
+    assert not [ln for ax in j.axes for ln in ax.get_lines() if (ln.get_gid() or "").startswith("mean_")]

@@ -96,3 +96,45 @@ def test_import_leaves_the_environment_and_render_picks_a_headless_backend(tmp_p
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.split()[-2:] == ["None", "egl"], r.stdout + r.stderr[-1000:]
     assert (tmp_path / "v.mp4").stat().st_size > 0
+
+
+_SHADOW_SCENE = ('<mujoco><visual><quality shadowsize="1024"/></visual><worldbody>'
+                 '<light pos="0 0 4" dir="0 0 -1" directional="true" castshadow="true"/>'
+                 '<geom type="plane" size="5 5 0.1" rgba="0.8 0.8 0.8 1"/>'
+                 '<body name="pelvis" pos="0 0 0.5"><freejoint/><geom size="0.25" rgba="1 0 0 1"/></body>'
+                 '</worldbody></mujoco>')
+
+
+def _egl_or_skip():
+    import os
+    import sys
+    probe = "import mujoco; from mujoco.egl import GLContext; GLContext(8, 8).make_current()"
+    if os.environ.get("MUJOCO_GL", "egl") != "egl" or subprocess.run(
+            [sys.executable, "-c", probe], capture_output=True, env={**os.environ, "MUJOCO_GL": "egl"},
+            timeout=120).returncode != 0:
+        pytest.skip("no EGL on this machine")
+
+
+def test_default_video_quality_drops_the_costly_effects_and_full_keeps_them(tmp_path):
+    """The default ("fast") renders without shadows, floor reflection and multisampling, the
+    costly part of a CPU frame; "full" is the model's own look (the old video). A floor shadow
+    under a lit ball shows in full only, the caller's model is left as it was, and the default
+    video is a valid file at the old size and rate."""
+    import mujoco
+    _egl_or_skip()
+    assert render.VIDEO_QUALITY["fast"] == dict(shadows=False, reflection=False, samples=0)
+    assert render.VIDEO_QUALITY["full"] == dict(shadows=True, reflection=True, samples=None)
+    m = mujoco.MjModel.from_xml_string(_SHADOW_SCENE)
+    samples = m.vis.quality.offsamples
+    q = np.tile(m.qpos0, (1, 1))
+    fast, full = (next(render.iter_frames(m, q, width=96, height=64, quality=k)).astype(float)
+                  for k in ("fast", "full"))
+    assert m.vis.quality.offsamples == samples == 4
+    floor = lambda f: f[-20:, :, :].mean(-1)                        # noqa: E731 - bottom rows: floor
+    assert floor(full).min() < 0.7 * floor(fast).min()              # the ball's shadow, in full only
+    with pytest.raises(ValueError, match="quality"):
+        next(render.iter_frames(m, q, quality="best"))
+    path = tmp_path / "v.mp4"
+    assert render.render_video(m, np.tile(m.qpos0, (4, 1)), 0.05, path) is None    # the defaults
+    info = _probe(path)
+    assert "480x360" in info and " 30 fps" in info and "Duration: 00:00:00.20" in info, info

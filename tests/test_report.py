@@ -29,3 +29,30 @@ def test_summary_records_the_reference_and_one_event_system(tmp_path, monkeypatc
     from mjxgait.output.thesis import gait_row
     row = gait_row(ev, skip_s=0.1)
     assert row["cadence_steps_min"] == g["cadence_steps_min"] and row["fell"] is s["fell"]
+
+
+def test_figures_per_gait_cycle_beside_the_time_series_and_the_video_quality(tmp_path, monkeypatch):
+    """joint_angles.png and muscles.png are drawn per gait cycle (the strides of the gait
+    events), their time series go to joint_angles_time.png and muscles_time.png, all listed
+    in summary["figures"]; the video is rendered at the config's output.video_quality
+    (default "fast"; "full" is the old look)."""
+    from mjxgait.output import report
+    from mjxgait.scenario.config import load_config
+    from mjxgait.scenario.experiment import build_experiment
+    assert load_config("default", ["output.video_quality=full"]).output.video_quality == "full"
+    seen = {}
+
+    def fake_video(model, qpos, record_dt, path, fps=30, **kw):
+        seen.update(kw, fps=fps)
+        return "not rendered in this test"
+
+    monkeypatch.setattr(report, "render_video", fake_video)
+    ex = build_experiment(load_config("default", ["duration_s=0.3", "objective.skip_s=0.1"]))
+    ev = report.evaluate_one(ex, ex.initial_theta())
+    out = tmp_path / "run"
+    s = report.write_outputs(ex, ev, out, figures=True, video=True)
+    figs = s["figures"]
+    assert figs["joint_angles"] == "joint_angles.png" and figs["joint_angles_time"] == "joint_angles_time.png"
+    assert figs["muscles"] == "muscles.png" and figs["muscles_time"] == "muscles_time.png"
+    assert all((out / f).stat().st_size > 1000 for f in figs.values())
+    assert seen == {"quality": "fast", "fps": 30} and s["video"] is None

@@ -1,5 +1,10 @@
-"""The shipped muscle8_walk parameters (found by the GPU sweep, issue 5) walk: 10 s in the
-harness without falling, 0.8-1.5 m/s, a 0.8-2 s gait cycle, feet that carry the body."""
+"""The muscle8_walk parameters found by the GPU sweep (H100) walk: 10 s in the harness without
+falling, 0.8-1.5 m/s, a 0.8-2 s gait cycle, feet that carry the body. The file is retired
+(sweeps/retired/README.md: its distance spreads by 5.9 % under start jitter, so it is not
+shipped); its 10 jittered runs all walk the 10 s (12.5-13.3 m), inside this test's loose
+bounds. It is the one muscle8 rollout CI runs at full length."""
+from pathlib import Path
+
 import jax
 import numpy as np
 import pytest
@@ -11,8 +16,8 @@ from mjxgait.analysis.rhythm import dominant_frequency
 @pytest.mark.slow
 def test_shipped_muscle8_gait_walks_10s():
     ex = build_experiment(load_config("muscle8_walk"))
-    assert ex.shipped_params_path().is_file()
-    th = ex.initial_theta()[None].astype(np.float32)
+    retired = Path(__file__).resolve().parents[1] / "sweeps" / "retired" / "muscle8_walk.json"
+    th = ex.spec.load(retired)[None].astype(np.float32)
     res, fit, terms = jax.device_get(ex.evaluate_jit(th))
     m = res.metrics
     assert not m.fell[0] and not m.failed[0] and float(m.fall_time_s[0]) == pytest.approx(10.0)

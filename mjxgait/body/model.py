@@ -23,7 +23,7 @@ import numpy as np
 from mjxgait.core._mjx import mjx
 
 from mjxgait.body import muscle as msl
-from mjxgait.core.resources import models_dir
+from mjxgait.core.resources import model_path, models_dir
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES, Sensors
 
 MODELS_DIR = models_dir()       # the package's copy in a wheel, else the repository's models/
@@ -33,16 +33,8 @@ _forward = jax.jit(mjx.forward)
 
 
 def _resolve(name_or_path: str | Path) -> Path:
-    p = Path(name_or_path)
-    if p.suffix == ".xml" or p.is_absolute() or len(p.parts) > 1:
-        path = p
-    else:
-        path = MODELS_DIR / f"{p}.xml"
-    if not path.is_file():
-        known = sorted(x.stem for x in MODELS_DIR.glob("*.xml"))
-        raise FileNotFoundError(f"model file not found: {path} (known model names: {known}; "
-                                f"gait2d is built by scripts/build_gait2d.py, gait2d_walk by its --walk)")
-    return path
+    """The model's XML file (:func:`mjxgait.core.resources.model_path`)."""
+    return model_path(name_or_path)
 
 
 @dataclass(frozen=True, eq=False)       # eq=False: hashable by identity (closed over by jit)

@@ -14,30 +14,67 @@ from mjxgait.cli.console import line_progress
 
 
 def cache_dir() -> Path:
-    """The persistent compilation cache of the CLIs: ``$JAX_COMPILATION_CACHE_DIR``, else
-    ``~/.cache/mjxgait/jax``."""
+    """The persistent compilation cache of the CLIs and the Python API:
+    ``$JAX_COMPILATION_CACHE_DIR``, else ``~/.cache/mjxgait/jax``."""
     return Path(os.environ.get("JAX_COMPILATION_CACHE_DIR") or Path.home() / ".cache" / "mjxgait" / "jax")
+
+
+#: XLA's CPU scheduler setting that the mains and the API turn off (SPEC: MJX facts)
+CPU_SCHEDULER_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler"
+
+
+def _backend_started() -> bool:
+    """True once jax's backends exist (``XLA_FLAGS`` is read then, a later change does
+    nothing); False while jax is not imported or has not started one."""
+    jax = sys.modules.get("jax")
+    if jax is None:
+        return False
+    try:
+        from jax._src import xla_bridge
+        return bool(xla_bridge.backends_are_initialized())
+    except (ImportError, AttributeError):      # another jax: assume started, leave XLA_FLAGS alone
+        return True
+
+
+def use_compile_cache() -> Path | None:
+    """The compile settings that the command-line mains and the Python API share (the one
+    place that sets them; ``python -m mjxgait.<command>`` and ``mjxgait.run_*`` then use the
+    same caches): the persistent compilation cache folder -- jax's cache of compiled XLA and
+    the program cache of :mod:`mjxgait.cli.program_cache` -- in :func:`cache_dir`, and the CPU
+    scheduler fix ``--xla_cpu_enable_concurrency_optimized_scheduler=false`` in ``XLA_FLAGS``
+    (large CPU batches deadlock without it; added only while jax has started no backend,
+    when XLA still reads it). A value the user already set wins: ``JAX_COMPILATION_CACHE_DIR``,
+    jax's ``jax_compilation_cache_dir`` when jax is imported, a scheduler value of their own in
+    ``XLA_FLAGS``; a cache the user turned off (``JAX_ENABLE_COMPILATION_CACHE=false`` or
+    ``jax_enable_compilation_cache`` False) stays off. jax reads its environment when it is
+    imported, so if jax is already imported (a notebook, a test) the folder is also set through
+    ``jax.config``. Returns the cache folder in use, None when the cache is off."""
+    if CPU_SCHEDULER_FLAG not in os.environ.get("XLA_FLAGS", "") and not _backend_started():
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" {CPU_SCHEDULER_FLAG}=false").strip()
+    jax = sys.modules.get("jax")
+    jax = jax if jax is not None and hasattr(jax, "config") else None
+    off = os.environ.get("JAX_ENABLE_COMPILATION_CACHE", "").lower() in ("0", "false", "no", "off")
+    if off or (jax is not None and not jax.config.jax_enable_compilation_cache):
+        return None
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+    if jax is not None and jax.config.jax_compilation_cache_dir:      # the user's own folder
+        return Path(jax.config.jax_compilation_cache_dir)
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(cache_dir()))
+    if jax is not None:
+        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                          float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+    return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
 
 
 def setup_jax_env() -> None:
     """Process settings of the command-line mains (never done at ``import mjxgait``): the
-    persistent compilation cache, the CPU scheduler fix (SPEC: MJX facts), headless
-    rendering (``MUJOCO_GL=egl``, read when mujoco is first imported) and matplotlib's
-    non-interactive backend. A value the user already set wins. jax reads its environment
-    when it is imported, so if jax is already imported (a notebook, a test) the cache
-    settings are also applied through ``jax.config``."""
+    compile settings of :func:`use_compile_cache` (the persistent compilation cache, the CPU
+    scheduler fix), headless rendering (``MUJOCO_GL=egl``, read when mujoco is first
+    imported) and matplotlib's non-interactive backend. A value the user already set wins."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("MPLBACKEND", "Agg")
-    flag = "--xla_cpu_enable_concurrency_optimized_scheduler=false"   # large CPU batches deadlock without it
-    if flag not in os.environ.get("XLA_FLAGS", ""):
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + flag).strip()
-    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(cache_dir()))
-    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
-    jax = sys.modules.get("jax")
-    if jax is not None and hasattr(jax, "config") and not jax.config.jax_compilation_cache_dir:
-        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
-        jax.config.update("jax_persistent_cache_min_compile_time_secs",
-                          float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+    use_compile_cache()
 
 
 def add_config_args(ap: argparse.ArgumentParser, config_required: bool) -> None:

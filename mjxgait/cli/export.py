@@ -2,7 +2,8 @@
 
 Writes the OpenSim files of a run folder (a simulate run, or a sweep's best/): kinematics.mot,
 grf.mot, excitations.sto, activations.sto and grf.xml (mjxgait.output.export.export_run), into
-RUN_DIR or --out. Refuses to overwrite files already there unless --force.
+RUN_DIR or --out, with the model the run used (the "model" its summary.json records). Refuses
+to overwrite files already there unless --force.
 """
 from __future__ import annotations
 
@@ -19,7 +20,9 @@ def _parser():
     ap = make_parser("export", __doc__)
     ap.add_argument("run_dir", type=Path, help="a run folder holding trajectory.npz")
     ap.add_argument("--out", type=Path, default=None, help="output folder (default: RUN_DIR)")
-    ap.add_argument("--model", default="gait2d", help="model name or XML path the run used (default gait2d)")
+    ap.add_argument("--model", default=None,
+                    help="model name or XML path (default: the model the run's summary.json records; "
+                         "another one is used with a warning; a run that records none: gait2d, with a warning)")
     ap.add_argument("--force", action="store_true", help="overwrite OpenSim files already in the output folder")
     return ap
 

@@ -1,4 +1,4 @@
-"""The program cache of the command-line runs (:func:`compile_step`).
+"""The program cache of the command-line runs and the Python API (:func:`compile_step`).
 
 jax's persistent cache stores only XLA's compile; tracing and lowering an MJX rollout still
 take 15-30 s on a CPU each run. :func:`compile_step` with a ``fingerprint`` stores the whole
@@ -46,7 +46,9 @@ def code_digest() -> str:
 
 def program_path(key: str, fingerprint: str, args) -> Path | None:
     """Where the program cache keeps the compiled ``key`` for ``fingerprint`` and ``args``
-    (module docstring); None without a compilation cache folder."""
+    (module docstring): in the compilation cache folder (``$JAX_COMPILATION_CACHE_DIR``, else
+    jax's ``jax_compilation_cache_dir``; :func:`mjxgait.cli.common.use_compile_cache` sets
+    them); None without one."""
     import jax
     folder = os.environ.get("JAX_COMPILATION_CACHE_DIR") or jax.config.jax_compilation_cache_dir
     if not folder:
@@ -168,10 +170,10 @@ def program_fingerprint(ex) -> str | None:
     file a config value names. None (no caching) for a model outside the package's
     ``models/`` folder, whose included files the cache could not watch. Only for an ``ex``
     straight from ``build_experiment(ex.cfg)``."""
-    from mjxgait.core.resources import models_dir
+    from mjxgait.core.resources import is_model_path, models_dir
     from mjxgait.scenario.config import to_toml
     m = Path(ex.cfg.model)
-    if m.suffix == ".xml" or m.is_absolute() or len(m.parts) > 1:
+    if is_model_path(m):
         if m.resolve().parent != models_dir().resolve():
             return None
 

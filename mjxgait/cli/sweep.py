@@ -2,14 +2,17 @@
 
 Searches controller parameters with CMA-ES (evosax) on the batched MJX rollout, optionally
 refines the best by gradient ascent (optax), and writes to its run folder: the resolved
-``config.toml``, ``history.csv``, ``checkpoint.npz``, ``best_params.json``,
-``summary.json`` (SPEC contract), ``score_history.png``, the best gait's ``best/`` folder
-(summary, trajectory, figures, video) and ``population.npz``: the last evaluated
-generation's candidates ``theta (pop, n_free)``, their search-time ``fitness (pop,)`` (NaN
-where ``failed (pop,)``), every objective term ``term.<name> (pop,)``, ``names (n_free,)``
-(free parameter names), ``generation`` and ``restart``. With no CONFIG it runs the embedded
-default (a small sweep that finishes in minutes on a laptop CPU). The same from Python:
-``mjxgait.run_sweep`` (:mod:`mjxgait.cli.api.sweep`).
+``config.toml``, ``history.csv`` (one row per generation), ``checkpoint.npz`` (for
+--resume), ``best_params.json`` (the best parameters by name), ``summary.json`` (the best
+score and the verdict on its gait, generations, population size, wall time, simulated
+seconds, the path of best_params.json, versions), ``score_history.png``, the best gait's
+``best/`` folder (summary, trajectory, figures, video) and ``population.npz``: the last
+evaluated generation, one row per candidate: ``theta`` (its free parameters, one column
+each, named in ``names``), its ``fitness`` in the search (NaN where the rollout failed,
+marked in ``failed``), every objective term as ``term.<name>``, and the ``generation`` and
+``restart`` counters. With no CONFIG it runs the embedded default (a small sweep that
+finishes in minutes on a laptop CPU). The same from Python: ``mjxgait.run_sweep``
+(:mod:`mjxgait.cli.api.sweep`).
 """
 from __future__ import annotations
 

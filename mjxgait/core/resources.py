@@ -30,3 +30,28 @@ def models_dir() -> Path:
 
 def sweeps_dir() -> Path:
     return asset_dir("sweeps")
+
+
+def is_model_path(name_or_path: str | Path) -> bool:
+    """True if a config's ``model`` value names a file (``*.xml``, an absolute path or one
+    with a folder), False if it is a name of the package's ``models/`` folder."""
+    p = Path(name_or_path)
+    return p.suffix == ".xml" or p.is_absolute() or len(p.parts) > 1
+
+
+def model_path(name_or_path: str | Path) -> Path:
+    """The XML file of a model: a name (``gait2d``) -> ``models/<name>.xml`` of
+    :func:`models_dir`, a path (:func:`is_model_path`) as it is. Raises FileNotFoundError
+    naming the known models if the file does not exist."""
+    path = Path(name_or_path) if is_model_path(name_or_path) else models_dir() / f"{name_or_path}.xml"
+    if not path.is_file():
+        known = sorted(x.stem for x in models_dir().glob("*.xml"))
+        raise FileNotFoundError(f"model file not found: {path} (known model names: {known}; "
+                                f"gait2d is built by scripts/build_gait2d.py, gait2d_walk by its --walk)")
+    return path
+
+
+def model_record(name_or_path: str | Path) -> str:
+    """How a run records its model (``summary.json["model"]``): a name of ``models/`` as it
+    is (``gait2d_walk``), a file path made absolute."""
+    return str(Path(name_or_path).absolute()) if is_model_path(name_or_path) else str(name_or_path)

@@ -271,6 +271,9 @@ class OutputSection(Section):
     figures: bool = key(True, "write the report's figures")
     video: bool = key(True, "write video.mp4")
     video_fps: int = key(30, "video frame rate", range=(1, 240))
+    video_quality: str = key("fast", "video look: fast (no shadows, floor reflection or multisampling: "
+                                     "~9x cheaper on a CPU) or full (the model's own look)",
+                             choices=("fast", "full"))
 
 
 @dataclasses.dataclass(frozen=True)

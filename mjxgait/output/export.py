@@ -1,7 +1,8 @@
 """OpenSim files of a run: ``python -m mjxgait.export RUN_DIR [--model NAME|PATH]``.
 
-From ``RUN_DIR/trajectory.npz`` (written by :func:`mjxgait.output.report.write_outputs`) it writes,
-next to it (or into ``--out``):
+From ``RUN_DIR/trajectory.npz`` (written by :func:`mjxgait.output.report.write_outputs`), with
+the model the run's ``summary.json`` records (:func:`run_model`), it writes next to it (or into
+``--out``):
 
 - ``kinematics.mot``: the 10 coordinates of OpenSim's gait10dof18musc (pelvis_tilt,
   pelvis_tx, pelvis_ty, hip_flexion_r, knee_angle_r, ankle_angle_r, the same ``_l``,
@@ -64,13 +65,74 @@ def write_storage(path, names, t, data, *, in_degrees: bool, title: str | None =
 def _mj_model(model):
     import mujoco
 
-    from mjxgait.core.resources import models_dir
-    p = Path(model)
-    if not (p.suffix == ".xml" and p.is_file()):
-        p = models_dir() / f"{model}.xml"
-    if not p.is_file():
-        raise FileNotFoundError(f"model not found: {model}")
-    return mujoco, mujoco.MjModel.from_xml_path(str(p))
+    from mjxgait.core.resources import model_path
+    return mujoco, mujoco.MjModel.from_xml_path(str(model_path(model)))
+
+
+#: The model assumed for a run whose summary.json records none (runs written before
+#: summary.json had ``model``): the one export always used then.
+OLD_RUN_MODEL = "gait2d"
+
+
+def _same_model(a: str, b: str) -> bool:
+    """True if the model names / paths ``a`` and ``b`` are the same XML file."""
+    from mjxgait.core.resources import model_path
+    try:
+        return model_path(a).resolve() == model_path(b).resolve()
+    except FileNotFoundError:
+        return str(a) == str(b)
+
+
+def run_model(run_dir, model: str | None = None) -> str:
+    """The model to export ``run_dir`` with (a name of ``models/`` or an XML path): the one
+    its ``summary.json`` records (``"model"``, written by
+    :func:`mjxgait.output.report.write_outputs`) unless ``model`` is given. A given
+    ``model`` that is not the recorded file is used as asked, with a
+    :class:`~mjxgait.core.errors.ConfigWarning` (its joints or contact points may differ, so
+    the centre of pressure in grf.mot would not be the run's). A run that records no model
+    (written before runs recorded it, or a folder without summary.json) is exported with
+    ``model``, else :data:`OLD_RUN_MODEL` with a warning that says so."""
+    import json
+    import warnings
+
+    from mjxgait.core.errors import ConfigError, ConfigWarning
+    f = Path(run_dir) / "summary.json"
+    try:
+        recorded = json.loads(f.read_text()).get("model") if f.is_file() else None
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError) as e:
+        raise ConfigError(f"{f} is not readable JSON ({e})") from None
+    if recorded is None:
+        if model is not None:
+            return model
+        hint = _config_model_hint(f)
+        warnings.warn(f"{f if f.is_file() else Path(run_dir)} records no model (a run written before runs "
+                      f"recorded it): assuming {OLD_RUN_MODEL}, as earlier versions did{hint}",
+                      ConfigWarning, stacklevel=2)
+        return OLD_RUN_MODEL
+    if model is not None and not _same_model(model, recorded):
+        warnings.warn(f"model {model} is not the model this run used ({recorded}, recorded in {f}); exporting "
+                      f"with {model} as asked, so the centre of pressure in grf.mot is not the run's "
+                      f"(without --model it uses {recorded})", ConfigWarning, stacklevel=2)
+        return model
+    return recorded if model is None else model
+
+
+def _config_model_hint(summary: Path) -> str:
+    """For an old run's warning: the model its config (``summary.json["config"]``, a config
+    of ``sweeps/``) uses now, if that is not :data:`OLD_RUN_MODEL`; else a plain hint."""
+    import json
+    import warnings
+    try:
+        name = json.loads(summary.read_text()).get("config")
+        from mjxgait.scenario.config import load_config
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            now = load_config(name).model if isinstance(name, str) and name else None
+    except Exception:                    # no summary, an unknown or unloadable config: no config to name
+        now = None
+    if now is None or _same_model(now, OLD_RUN_MODEL):
+        return "; pass --model if the run used another"
+    return f"; its config {name} now runs {now}: pass --model {now} if the run used it"
 
 
 def coordinates(qpos: np.ndarray, mj_model) -> tuple[list[str], np.ndarray]:
@@ -141,14 +203,17 @@ def external_loads_xml(datafile: str) -> str:
             "\t</ExternalLoads>\n</OpenSimDocument>\n")
 
 
-def export_run(run_dir, out_dir=None, *, model: str = "gait2d") -> list[Path]:
+def export_run(run_dir, out_dir=None, *, model: str | None = None) -> list[Path]:
     """Write the OpenSim files of ``run_dir/trajectory.npz`` (module docstring) into
-    ``out_dir`` (default ``run_dir``). Returns the paths written."""
+    ``out_dir`` (default ``run_dir``) with the run's own model, or ``model`` (a name of
+    ``models/`` or an XML path; :func:`run_model` says which is used and warns when it is
+    not the run's). Returns the paths written."""
     run_dir = Path(run_dir)
     out = Path(out_dir) if out_dir is not None else run_dir
     f = run_dir / "trajectory.npz"
     if not f.is_file():
         raise FileNotFoundError(f"{f} not found (a simulate run folder, or a sweep's best/)")
+    model = run_model(run_dir, model)
     _, m = _mj_model(model)
     need = ("t", "qpos", "grf_heel", "grf_toe", "excitation", "activation", "muscle_names")
     try:

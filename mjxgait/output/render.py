@@ -12,9 +12,16 @@ without a Python ``preexec_fn``: the interpreter then never runs its fork hooks 
 warns that ``os.fork()`` in a multithreaded process may deadlock) and the child is created by
 ``vfork``/``posix_spawn`` and ``exec``'d at once. ``start_new_session`` keeps Ctrl-C away
 from the encoder; an interrupted or failed encode removes its partial file.
+
+Where the time goes (docs/performance.md, ``scripts/research/bench_video.py``): on a CPU
+(Mesa's software OpenGL) rendering, not encoding, takes nearly all of it, and most of a
+frame's render is the 4096 x 4096 shadow map and the 4x multisampling, whatever the frame
+size. The default quality ``"fast"`` (:data:`VIDEO_QUALITY`) therefore draws no shadows, no
+floor reflection and no multisampling; ``"full"`` is the model's own look (the old video).
 """
 from __future__ import annotations
 
+import copy
 import importlib
 import os
 import platform
@@ -36,6 +43,13 @@ def headless_gl() -> None:
     if "mujoco" in sys.modules:
         from mujoco.rendering.classic import gl_context
         importlib.reload(gl_context)
+
+
+#: Render settings per ``output.video_quality``: shadows and floor reflection on or off, and the
+#: multisampling (``offsamples``; None: the model's own, 4 by default). ``"full"`` is the model's
+#: own look, ``"fast"`` (the default) the same scene without the costly effects.
+VIDEO_QUALITY = {"fast": dict(shadows=False, reflection=False, samples=0),
+                 "full": dict(shadows=True, reflection=True, samples=None)}
 
 
 def frame_indices(n_samples: int, record_dt: float, fps: int) -> np.ndarray:
@@ -111,17 +125,26 @@ class Mp4Writer:
 
 
 def iter_frames(mj_model, qpos: np.ndarray, indices=None, *, width: int = 480,
-                height: int = 360, track_body: str = "pelvis"):
+                height: int = 360, track_body: str = "pelvis", quality: str = "fast"):
     """Yield RGB frames (height, width, 3) uint8 of the ``qpos`` rows (T, nq) at ``indices``
     (default: every row) from a side-view camera tracking ``track_body``; a repeated index
-    yields the previous frame again without rendering it."""
+    yields the previous frame again without rendering it. ``quality``: a key of
+    :data:`VIDEO_QUALITY` (``mj_model`` itself is never changed)."""
     headless_gl()
     import mujoco
 
+    if quality not in VIDEO_QUALITY:
+        raise ValueError(f"video quality {quality!r}: choose one of {sorted(VIDEO_QUALITY)}")
+    q = VIDEO_QUALITY[quality]
+    if q["samples"] is not None:
+        mj_model = copy.copy(mj_model)                 # a copy: the caller's model keeps its look
+        mj_model.vis.quality.offsamples = q["samples"]
     qpos = np.asarray(qpos)
     indices = np.arange(len(qpos)) if indices is None else np.asarray(indices)
     data = mujoco.MjData(mj_model)
     renderer = mujoco.Renderer(mj_model, height, width)
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = q["shadows"]
+    renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = q["reflection"]
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
     bid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, track_body)
@@ -141,23 +164,27 @@ def iter_frames(mj_model, qpos: np.ndarray, indices=None, *, width: int = 480,
 
 
 def render_frames(mj_model, qpos: np.ndarray, *, every: int = 1, width: int = 480,
-                  height: int = 360, track_body: str = "pelvis"):
+                  height: int = 360, track_body: str = "pelvis", quality: str = "fast"):
     """Render every ``every``-th ``qpos`` row (T, nq) to RGB frames (N, height, width, 3)
-    uint8 with a side-view camera tracking ``track_body``."""
+    uint8 with a side-view camera tracking ``track_body`` (``quality``: :data:`VIDEO_QUALITY`)."""
     idx = np.arange(0, len(qpos), every)
     return np.stack(list(iter_frames(mj_model, qpos, idx, width=width, height=height,
-                                     track_body=track_body)))
+                                     track_body=track_body, quality=quality)))
 
 
 def render_video(mj_model, qpos: np.ndarray, record_dt: float, path: str | Path,
-                 fps: int = 30, *, width: int = 480, height: int = 360) -> str | None:
-    """Write an mp4 of the trajectory playing in real time at exactly ``fps`` frames per
-    second (:func:`frame_indices`). Returns None on success, else the reason it could not be
-    rendered (OpenGL or encoder missing); a failed video leaves no file behind."""
+                 fps: int = 30, *, width: int = 480, height: int = 360,
+                 quality: str = "fast") -> str | None:
+    """Write an mp4 of the trajectory (qpos (T, nq) sampled every ``record_dt`` [s]) playing
+    in real time at exactly ``fps`` frames per second (:func:`frame_indices`), ``width`` x
+    ``height`` pixels, rendered at ``quality`` (:data:`VIDEO_QUALITY`), each frame streamed
+    into the encoder as it is rendered. Returns None on success, else the reason it could not
+    be rendered (OpenGL or encoder missing); a failed video leaves no file behind."""
     try:
         idx = frame_indices(len(qpos), record_dt, int(fps))
         with Mp4Writer(path, width, height, int(fps)) as w:
-            for frame in iter_frames(mj_model, qpos, idx, width=width, height=height):
+            for frame in iter_frames(mj_model, qpos, idx, width=width, height=height,
+                                     quality=quality):
                 w.write(frame)
         return None
     except Exception as e:  # OpenGL or codec missing: report, do not crash the run

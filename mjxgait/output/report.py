@@ -6,7 +6,10 @@ In ``summary.json`` each acceptance band of ``gait.acceptance`` names its value 
 it measures (``{"speed_m_s": 1.2, "band": [1.0, 1.5], "result": "pass", "pass": true}``,
 ``no_fall``: ``{"fell": false, "required": false, ...}``); a band the run cannot measure
 (no stride in a short run) has ``"result": "not measurable"`` and ``"pass": null``.
-``summary["bands"]`` lists the band names by result. Every gait number of the summary
+A measured band also has ``clearance``, its distance inside the band (negative: outside) as a
+share of the band's scale, and ``near_edge`` (a pass by less than 2 % of the scale:
+:data:`mjxgait.analysis.gait.summary.EDGE_MARGIN`). ``summary["bands"]`` lists the band
+names by result, and those near an edge. Every gait number of the summary
 (``period_s``, ``cadence_steps_min``, ``stride_length_m``, ``double_support``,
 ``step_asymmetry``, ``n_strides`` (right foot) and the ``gait`` object) comes from the one
 event system, :mod:`mjxgait.analysis.gait.events`. ``reference`` records the human
@@ -30,6 +33,7 @@ from mjxgait.output import plots_gait
 from mjxgait.scenario.experiment import Experiment
 from mjxgait.analysis.rhythm import constant_segments, dominant_frequency, segment_frequencies, upward_crossings
 from mjxgait.output.render import render_video
+from mjxgait.core.resources import model_record
 from mjxgait.core.types import JOINT_NAMES, MUSCLE_NAMES
 
 
@@ -135,7 +139,9 @@ def gait_kw(ex: Experiment) -> dict:
 def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
                   video: bool = True, extra: dict | None = None, say=None) -> dict:
     """Write summary.json, trajectory.npz, figures and video for an :func:`evaluate_one`
-    result; ``extra`` entries are added to the summary; ``say`` reports the steps."""
+    result; ``extra`` entries are added to the summary; ``say`` reports the steps. The
+    summary records the run's ``model`` (:func:`mjxgait.core.resources.model_record`: the
+    name of a ``models/`` model, or the XML file's absolute path), which ``export`` uses."""
     say = say or (lambda msg: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -146,6 +152,7 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
     g["acceptance"] = named_bands(g["acceptance"])
     summary = {
         "config": ex.cfg.name,
+        "model": model_record(ex.cfg.model),      # what export uses (mjxgait.output.export.run_model)
         "distance_m": float(m.distance_m),
         "speed_m_s": float(m.distance_m) / dur,
         "fell": bool(m.fell),
@@ -195,14 +202,18 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
     if figures:
         say(f"figures -> {out}")
         t = tr.t
-        figs["joint_angles"] = plots.joint_angles(t, tr.joint_angle, tr.alive, ex.reference,
-                                                  float(xr.period), float(xr.phase), out / "joint_angles.png")
+        figs["joint_angles_time"] = plots.joint_angles(t, tr.joint_angle, tr.alive, ex.reference,
+                                                       float(xr.period), float(xr.phase),
+                                                       out / "joint_angles_time.png")
         figs["ground_forces"] = plots.ground_forces(t, tr.grf_heel, tr.grf_toe, out / "ground_forces.png")
         figs["pelvis"] = plots.pelvis(t, tr.pelvis_pos, tr.pelvis_vel, out / "pelvis.png",
                                       segments=segments)
         figs.update(plots_gait.gait_figures(tr, ev["gait_measures"], ex.reference, out,
                                             skip_s=ex.cfg.objective.skip_s))
-        figs["muscles"] = plots.muscles(t, tr.excitation, tr.activation, out / "muscles.png")
+        figs["muscles_time"] = plots.muscles(t, tr.excitation, tr.activation, out / "muscles_time.png")
+        # joint_angles.png, muscles.png: per gait cycle, the strides of the gait events
+        figs.update(plots_gait.cycle_figures(tr, ev["gait_measures"], ex.reference, out,
+                                             skip_s=ex.cfg.objective.skip_s))
         p = plots.controller_signals(t, res.aux, out / "controller_signals.png",
                                      ex.ctrl.signal_names or None)
         if p is not None:
@@ -224,7 +235,7 @@ def write_outputs(ex: Experiment, ev: dict, out: Path, *, figures: bool = True,
     if video:
         say("video (rendering every frame on the CPU; --no-video skips it) ...")
         err = render_video(ex.gm.mj_model, res.qpos, ex.sim_cfg.record_dt, out / "video.mp4",
-                           fps=ex.cfg.output.video_fps)
+                           fps=ex.cfg.output.video_fps, quality=ex.cfg.output.video_quality)
         summary["video"] = None if err else "video.mp4"
         if err:
             summary["video_error"] = err
@@ -257,15 +268,24 @@ def named_bands(acc: dict) -> dict:
         result = "fail" if outside else "not measurable" if unknown else "pass"
         out[name] = {key: v, "band": [lo, hi], "result": result,
                      "pass": None if result == "not measurable" else result == "pass"}
+        c = gait_summary.clearance(v, (lo, hi))
+        if c is not None:
+            out[name]["clearance"] = round(c, 4)
+            out[name]["near_edge"] = result == "pass" and c < gait_summary.EDGE_MARGIN
     return out
 
 
 def band_results(named: dict) -> dict:
-    """{"pass": [...], "fail": [...], "not_measurable": [...]} band names of :func:`named_bands`."""
-    res = {"pass": [], "fail": [], "not_measurable": []}
+    """{"pass": [...], "fail": [...], "not_measurable": [...], "near_edge": [...]} band names
+    of :func:`named_bands`; ``near_edge`` are the passing bands inside their band by less than
+    :data:`mjxgait.analysis.gait.summary.EDGE_MARGIN` of its scale (a pass another CPU may not
+    reproduce)."""
+    res = {"pass": [], "fail": [], "not_measurable": [], "near_edge": []}
     for name, item in named.items():
         if isinstance(item, dict):
             res[item["result"].replace(" ", "_")].append(name)
+            if item.get("near_edge"):
+                res["near_edge"].append(name)
     return res
 
 
@@ -288,8 +308,10 @@ def verdict(summary: dict, *, max_names: int = 6) -> str:
     b = summary.get("bands")
     if not b:
         return head
-    n = sum(len(v) for v in b.values())
+    n = sum(len(b[k]) for k in ("pass", "fail", "not_measurable"))
     text = f"{head}, {len(b['pass'])} of {n} bands pass"
+    if b.get("near_edge"):
+        text += f" ({len(b['near_edge'])} near an edge: {', '.join(b['near_edge'][:max_names])})"
     if b["not_measurable"]:
         text += f", {len(b['not_measurable'])} not measurable"
     if b["fail"]:

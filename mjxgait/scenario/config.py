@@ -87,9 +87,7 @@ def _walk(defaults: dict, given: dict, prefix: str, out: dict) -> None:
     for key, val in given.items():
         dotted = f"{prefix}{key}"
         if key not in defaults:
-            close = difflib.get_close_matches(key, list(defaults), n=1)
-            hint = f" (did you mean {prefix + close[0]!r}?)" if close else ""
-            raise ConfigError(f"unknown config key {dotted!r}{hint}")
+            raise ConfigError(f"unknown config key {dotted!r}{_suggest(dotted, val)}")
         ref = defaults[key]
         if isinstance(ref, dict) and dotted not in OPEN_TABLES:
             if not isinstance(val, dict):
@@ -97,6 +95,41 @@ def _walk(defaults: dict, given: dict, prefix: str, out: dict) -> None:
             _walk(ref, val, dotted + ".", out[key])
         else:
             out[key] = _coerce(dotted, ref, val)
+
+
+def known_keys(tree: dict | None = None, prefix: str = "") -> list[str]:
+    """Every dotted key a config may set: the sections, their keys and sub-tables (an open
+    table counts as one key)."""
+    out = []
+    for k, v in (DEFAULTS if tree is None else tree).items():
+        out.append(prefix + k)
+        if isinstance(v, dict) and prefix + k not in OPEN_TABLES:
+            out += known_keys(v, f"{prefix}{k}.")
+    return out
+
+
+def _suggest(dotted: str, val: Any) -> str:
+    """`` (did you mean 'a.b'?)`` for an unknown key: a key of the same name in another
+    section (``sim.duration_s`` -> ``duration_s``, ``simm.push_duration_s`` ->
+    ``sim.push_duration_s``), else the known dotted key nearest to the full key given
+    (``optimizer.populaton`` -> ``optimizer.population``); with neither, the keys of the
+    section given (``sim.bogus``); '' for an unknown top-level key with no near name."""
+    while isinstance(val, dict) and len(val) == 1:     # --set a.b.c=1 reaches here as a={b: {c: 1}}
+        (k, val), = val.items()
+        dotted += f".{k}"
+    known = known_keys()
+    leaf = dotted.rsplit(".", 1)[-1]
+    near = sorted((k for k in known if k.rsplit(".", 1)[-1] == leaf and k != dotted),
+                  key=lambda k: -difflib.SequenceMatcher(None, dotted, k).ratio())[:2]
+    near = near or difflib.get_close_matches(dotted, [k for k in known if not dotted.startswith(k + ".")],
+                                             n=1, cutoff=0.6)
+    if near:
+        return f" (did you mean {' or '.join(repr(k) for k in near)}?)"
+    section, _, _ = dotted.rpartition(".")
+    table = functools.reduce(lambda d, k: d.get(k, {}) if isinstance(d, dict) else {}, section.split("."), DEFAULTS)
+    if section and isinstance(table, dict) and table and section not in OPEN_TABLES:
+        return f" ({section!r} has: {', '.join(table)})"
+    return ""
 
 
 def _coerce(dotted: str, ref: Any, val: Any) -> Any:

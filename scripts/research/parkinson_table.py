@@ -6,7 +6,7 @@
 The thesis (§5.3.1) says only that the parameters of each CPG "can be varied independently"
 to get "slow, narrow steps observed in parkinsonian patients"; it prints no parameters or
 numbers for that gait. Here the normal walk is ``muscle8_walk`` with the parameters of
-``--params`` (default the shipped ``sweeps/params/muscle8_walk.json``, the H100 gait, which
+``--params`` (default the shipped ``sweeps/retired/muscle8_walk.json``, the H100 gait, which
 barely responds: docs/results/parkinson_table.md; the H200 gait ``muscle8_walk_h200.json``
 does: docs/results/parkinson_table_h200.md), and every variant is the *same* parameter set under a
 weaker descending (MLR) drive, set through the config (``sweeps/muscle8_parkinson.toml``)
@@ -47,7 +47,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 from mjxgait.analysis.rhythm import dominant_frequency  # noqa: E402
 from mjxgait.output.report import clean_json  # noqa: E402
-PARAMS = "sweeps/params/muscle8_walk.json"
+PARAMS = "sweeps/retired/muscle8_walk.json"
 SKIP_S = 2.0
 STALL_M_S = 0.2       # a 1-s mean pelvis speed below this counts as stalled
 
@@ -179,7 +179,7 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=Path, default=REPO / "runs" / "parkinson")
     ap.add_argument("--params", default=PARAMS,
                     help=f"parameter file of the normal walk (default {PARAMS}; the H200 gait "
-                         "sweeps/params/muscle8_walk_h200.json responds to theta_MLR, the H100 gait barely)")
+                         "sweeps/retired/muscle8_walk_h200.json responds to theta_MLR, the H100 gait barely)")
     ap.add_argument("--md", type=Path, default=REPO / "docs" / "results" / "parkinson_table.md")
     ap.add_argument("--json", type=Path, default=REPO / "docs" / "results" / "parkinson_table.json")
     ap.add_argument("--dose", action="store_true",

@@ -58,9 +58,9 @@ def foot_events(f: jax.Array, alive: jax.Array, dt: float, k: int, *, min_swing_
     body is alive; ``to[j]`` is the first toe-off after ``hs[j]`` (T if none)."""
     T = f.shape[0]
     loaded, st = stance_mask(f, dt, min_swing_s=min_swing_s, **kw)
-    n_sw = int(round(min_swing_s / dt))
+    n_sw = min(int(round(min_swing_s / dt)), T)          # a run shorter than a swing has no onset
     # observed swing before the onset: the sample n_sw before must be unloaded too
-    prev_unl = jnp.concatenate([jnp.zeros((n_sw,), bool), ~st[:-n_sw]]) if n_sw > 0 else jnp.ones((T,), bool)
+    prev_unl = jnp.concatenate([jnp.zeros((n_sw,), bool), ~st[:T - n_sw]]) if n_sw > 0 else jnp.ones((T,), bool)
     hs_mask = rise(st) & prev_unl & alive
     to_mask = fall(st) & alive
     hs = first_k(hs_mask, k)

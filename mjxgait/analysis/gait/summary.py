@@ -56,6 +56,37 @@ BANDS: dict[str, tuple[str, tuple[float | None, float | None]]] = {
 CORE_BANDS = tuple(list(BANDS)[:19])
 
 
+#: A passing band value "near its edge": inside the band by less than this share of the band's
+#: scale (:func:`band_scale`). On another CPU a chaotic gait's values move (XLA's CPU code
+#: differs with the instruction set; a 20-s gait's band values moved by about 1 %), so a pass
+#: this close to an edge is reported as such and never claimed by a shipped file
+#: (:mod:`mjxgait.output.shipped`).
+EDGE_MARGIN = 0.02
+
+
+def band_scale(lo: float | None, hi: float | None) -> float:
+    """The scale a band's margin is a share of: its width ``hi - lo`` when it has two edges,
+    else the size of its one edge (1 for an edge at 0)."""
+    if lo is not None and hi is not None:
+        return float(hi - lo)
+    edge = lo if lo is not None else hi
+    return abs(float(edge)) or 1.0
+
+
+def clearance(value: Any, band: tuple[float | None, float | None]) -> float | None:
+    """How far ``value`` (a number or a per-foot list) lies inside ``band`` = (lo, hi), in
+    units of :func:`band_scale`: the smallest signed distance to an edge over the feet,
+    positive inside, negative outside. None if a value is missing (not measurable)."""
+    lo, hi = band
+    vals = value if isinstance(value, list) else [value]
+    if not vals or any(v is None for v in vals):
+        return None
+    scale = band_scale(lo, hi)
+    d = [min((v - lo) if lo is not None else math.inf, (hi - v) if hi is not None else math.inf)
+         for v in map(float, vals)]
+    return min(d) / scale
+
+
 def leg_length_m(mj_model: mujoco.MjModel) -> float:
     """Hip-joint height above the lowest point of the foot contact spheres with every
     joint at 0 (straight leg), from a MuJoCo model of gait2d [m]."""

@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mjxgait.cli.common import load_params, resolve_config
+from mjxgait.cli.common import load_params, resolve_config, use_compile_cache
 
 FILES = ("config.toml", "portfolio.npz", "history.csv", "islands.csv", "best_params.json", "summary.json")
 ISLAND_COLUMNS = ("island", "label", "seed", "target_speed", "best_score", "best_batch_score", "best_generation",
@@ -39,11 +39,18 @@ class PortfolioRun(NamedTuple):
 
 
 def run_portfolio(config=None, out=None, *, sets=(), resume: bool = False, budget_s: float | None = None,
-                  progress: bool = True, say=None, **over) -> PortfolioRun:
+                  progress: bool = True, say=None, cache: bool = True, **over) -> PortfolioRun:
     """Run (or, with ``resume``, continue) the portfolio of ``config`` (a Config, a name or
     a TOML path; with ``resume`` the run folder's config.toml) with ``sets`` / ``over`` as
     :func:`mjxgait.run_sweep`. ``budget_s``: stop before the generation that would pass this
-    many seconds of this call. Raises ConfigError for a config or resume that cannot run."""
+    many seconds of this call. ``cache``: compile through the persistent compilation cache
+    the commands use (:func:`mjxgait.cli.common.use_compile_cache`:
+    ``~/.cache/mjxgait/jax``, or the folder you set in ``JAX_COMPILATION_CACHE_DIR`` / jax's
+    ``jax_compilation_cache_dir``), so what one run compiled the next one reuses; False
+    changes no process setting (a cache you set up yourself is still used).
+    Raises ConfigError for a config or resume that cannot run."""
+    if cache:
+        use_compile_cache()
     from mjxgait.cli.progress import Progress
     from mjxgait.core.errors import ConfigError
     from mjxgait.scenario.config import to_toml

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from mjxgait.cli.common import params_point, resolve_config
+from mjxgait.cli.common import params_point, resolve_config, use_compile_cache
 
 UNITS = {
     "derivative": "measure unit / parameter unit",
@@ -61,7 +61,7 @@ def check_settings(*, estimator: str = "auto", seeds: int = 4, pairs: int = 16, 
 def run_sensitivity(config, out=None, *, params=None, strict: bool = False, measures=None, wrt=(),
                     fd_check=(), estimator: str = "auto", seeds: int = 4, pairs: int = 16, batch: int = 32,
                     sigma: float | None = None, fd_step: float = 0.004, top: int = 10, figures: bool = True,
-                    sets=(), progress: bool = True, say=None, **over) -> SensitivityResult:
+                    sets=(), progress: bool = True, say=None, cache: bool = True, **over) -> SensitivityResult:
     """Sensitivity map of ``config`` (a Config, name or TOML path; ``sets`` / ``over`` as in
     :func:`mjxgait.cli.api.sweep.run_sweep`) at the point ``params`` (default the config's
     shipped parameters, else the controller defaults). ``measures``: names (default all the
@@ -69,7 +69,14 @@ def run_sensitivity(config, out=None, *, params=None, strict: bool = False, meas
     allowed; default all / none); ``estimator`` "auto" | "fwd" | "es", ``seeds``, ``pairs``,
     ``batch``, ``sigma``, ``fd_step``: :class:`~mjxgait.scenario.sensitivity_problem.
     SensitivitySettings`; ``top``: parameters listed per measure. ``out``: write the files
-    there (None: none); ``figures``: the heat map. Raises ConfigError."""
+    there (None: none); ``figures``: the heat map. ``cache``: compile through the persistent
+    compilation cache the commands use (:func:`mjxgait.cli.common.use_compile_cache`:
+    ``~/.cache/mjxgait/jax``, or the folder you set in ``JAX_COMPILATION_CACHE_DIR`` / jax's
+    ``jax_compilation_cache_dir``), so what one run compiled the next one reuses; False
+    changes no process setting (a cache you set up yourself is still used).
+    Raises ConfigError."""
+    if cache:
+        use_compile_cache()
     from mjxgait.core.errors import ConfigError
     from mjxgait.cli.progress import Progress
     from mjxgait.scenario.sensitivity_problem import SensitivitySettings, build_problem, estimate

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mjxgait.cli.common import params_point, resolve_config
+from mjxgait.cli.common import params_point, resolve_config, use_compile_cache
 
 
 class SimulationResult(NamedTuple):
@@ -31,14 +31,21 @@ class SimulationResult(NamedTuple):
 
 def run_simulation(config, out=None, *, params=None, strict: bool = False, sets=(), progress: bool = True,
                    figures: bool = True, video: bool = True, format: str = "mjxgait", say=None,
-                   **over) -> SimulationResult:
+                   cache: bool = True, **over) -> SimulationResult:
     """Simulate ``config`` (a Config, a config name or TOML path; ``sets`` / ``over`` as in
     :func:`mjxgait.cli.api.sweep.run_sweep`) with the parameters of ``params`` (a JSON or
     SCONE .par file; default the config's shipped file, else the controller defaults;
     ``strict``: a file lacking a free parameter is an error). ``out``: the run folder (None:
     no files; the summary is made in a temporary folder, without figures and video);
     ``figures`` / ``video``: when the config's ``output.*`` has them on; ``format="opensim"``
-    adds the OpenSim files. ``progress`` / ``say``: the ``[mjxgait]`` lines."""
+    adds the OpenSim files (of the run's own model). ``progress`` / ``say``: the ``[mjxgait]``
+    lines. ``cache``: compile through the persistent compilation cache the commands use
+    (:func:`mjxgait.cli.common.use_compile_cache`: ``~/.cache/mjxgait/jax``, or the folder
+    you set in ``JAX_COMPILATION_CACHE_DIR`` / jax's ``jax_compilation_cache_dir``), so what
+    one run compiled the next one reuses; False changes no process setting (a cache you set
+    up yourself is still used)."""
+    if cache:
+        use_compile_cache()
     from mjxgait.cli.program_cache import rollout_compiler
     from mjxgait.cli.progress import Progress
     from mjxgait.cli.provenance import provenance

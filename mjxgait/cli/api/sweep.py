@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mjxgait.cli.common import load_params, resolve_config
+from mjxgait.cli.common import load_params, resolve_config, use_compile_cache
 
 
 class SweepResult(NamedTuple):
@@ -42,7 +42,7 @@ class SweepResult(NamedTuple):
 
 
 def run_sweep(config=None, out=None, *, sets=(), resume: bool = False, progress: bool = True,
-              video: bool = True, say=None, **over) -> SweepResult:
+              video: bool = True, say=None, cache: bool = True, **over) -> SweepResult:
     """Run a sweep of ``config`` (a :class:`~mjxgait.scenario.config.Config`, a config name or
     TOML path, or None: the embedded default) with ``sets`` (``"key=value"`` strings, as
     ``--set``) and keyword overrides ``over`` (dotted keys or ``__`` for the dot:
@@ -51,8 +51,14 @@ def run_sweep(config=None, out=None, *, sets=(), resume: bool = False, progress:
     ``resume``: continue the run in ``out`` (its config.toml is the config then; ``config``
     None, or that file's Config as the caller loaded it). ``progress``: the progress bar and ``[mjxgait]`` lines (``say``: a
     :class:`~mjxgait.cli.progress.Progress` to report through); ``video``: the best gait's
-    video when ``output.video`` is on. Raises ConfigError for a config or resume that
-    cannot run."""
+    video when ``output.video`` is on. ``cache``: compile through the persistent compilation
+    cache the commands use (:func:`mjxgait.cli.common.use_compile_cache`:
+    ``~/.cache/mjxgait/jax``, or the folder you set in ``JAX_COMPILATION_CACHE_DIR`` / jax's
+    ``jax_compilation_cache_dir``), so what one run compiled the next one reuses; False
+    changes no process setting (a cache you set up yourself is still used).
+    Raises ConfigError for a config or resume that cannot run."""
+    if cache:
+        use_compile_cache()
     from mjxgait.core.errors import ConfigError
     from mjxgait.cli.progress import Progress
     from mjxgait.scenario.config import Config, to_toml
