@@ -34,11 +34,13 @@ def test_wheel_installs_and_runs_from_anywhere(tmp_path):
     assert r.returncode == 0, r.stderr
     assert all(line.startswith(str(site)) for line in r.stdout.split()), r.stdout
     out = tmp_path / "run"
-    r = py("-m", "mjxgait.simulate", "default", "--set", "duration_s=0.3", "--set", "objective.skip_s=0.1",
+    # balance: a config with a shipped file, so the parameters come from the installed assets
+    r = py("-m", "mjxgait.simulate", "balance", "--set", "duration_s=0.3", "--set", "objective.skip_s=0.1",
            "--set", "output.video=false", "--format", "opensim", "--out", str(out))
     assert r.returncode == 0, r.stderr[-3000:]
     s = json.loads((out / "summary.json").read_text())
-    assert s["params_source"].startswith(str(site)) and s["duration_s"] == pytest.approx(0.3)
+    assert s["params_source"].startswith(str(site)) and s["params_source"].endswith("balance.json")
+    assert s["duration_s"] == pytest.approx(0.3) and s["model"] == "gait2d_walk"
     assert s["code_version"] == "0.1.0"                 # no git checkout around the installed copy
     assert (out / "joint_angles.png").stat().st_size > 1000
     assert "compiling" in r.stderr and "distance" in r.stdout

@@ -107,3 +107,30 @@ def test_links_and_pictures_resolve():
 def test_no_internal_references(pattern):
     hits = re.findall(rf".{{0,40}}{pattern}.{{0,40}}", README, re.I)
     assert not hits, hits
+
+
+def test_the_shipped_table_states_what_the_files_record():
+    """The README's table of shipped files gives each file's recorded distance, the range of its
+    10 jittered starts and the number of bands it claims and has near an edge (meta.check), and
+    lists every shipped file; the retired files are named as such."""
+    params = {p.stem: json.loads(p.read_text())["meta"]["check"]
+              for p in (ROOT / "sweeps" / "params").glob("*.json")}
+    table = README[README.index("| file | found by | distance (jittered) |"):]
+    table = table[:table.index("\n\n")]
+    rows = {re.match(r"\| `(\w+)` \|", r).group(1): r for r in table.splitlines()[2:]}
+    assert set(rows) == set(params)
+    for name, c in params.items():
+        row = rows[name]
+        lo, hi = c["jitter"]["distance_m"]
+        if name == "balance":
+            assert "no fall" in row and f"{c['distance_m']:.3f}" in row
+            continue
+        dist = f"{c['distance_m']:.2f} m"
+        assert dist in row and f"({lo:.2f}–{hi:.2f})" in row, (name, dist, lo, hi, row)
+        cells = [x.strip() for x in row.strip("|").split("|")]
+        n, near = re.match(r"(\d+)(?: of 26 bands)? \((\d+)", cells[-1]).groups()
+        assert int(n) == len(c["bands_pass"]) and int(near) == len(c["bands_near_edge"]), (name, row)
+    retired = {p.stem for p in (ROOT / "sweeps" / "retired").glob("*.json")}
+    assert retired and not retired & set(params)
+    retired_text = README[README.index("Retired, as not one gait"):][:600]
+    assert all(f"`{n}`" in retired_text for n in retired), retired_text

@@ -1,6 +1,8 @@
 """The video encoder: exactly the config's frame rate, real-time length, no fork of the
 threaded JAX process (no ``os.fork() was called`` warning), no partial file on failure."""
+import os
 import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -119,22 +121,30 @@ def test_default_video_quality_drops_the_costly_effects_and_full_keeps_them(tmp_
     """The default ("fast") renders without shadows, floor reflection and multisampling, the
     costly part of a CPU frame; "full" is the model's own look (the old video). A floor shadow
     under a lit ball shows in full only, the caller's model is left as it was, and the default
-    video is a valid file at the old size and rate."""
-    import mujoco
+    video is a valid file at the old size and rate. The frames are rendered in a fresh process
+    with MUJOCO_GL=egl: in the suite's worker another test may have loaded mujoco's GLFW
+    backend, which has no display here."""
     _egl_or_skip()
     assert render.VIDEO_QUALITY["fast"] == dict(shadows=False, reflection=False, samples=0)
     assert render.VIDEO_QUALITY["full"] == dict(shadows=True, reflection=True, samples=None)
-    m = mujoco.MjModel.from_xml_string(_SHADOW_SCENE)
-    samples = m.vis.quality.offsamples
-    q = np.tile(m.qpos0, (1, 1))
-    fast, full = (next(render.iter_frames(m, q, width=96, height=64, quality=k)).astype(float)
-                  for k in ("fast", "full"))
-    assert m.vis.quality.offsamples == samples == 4
-    floor = lambda f: f[-20:, :, :].mean(-1)                        # noqa: E731 - bottom rows: floor
-    assert floor(full).min() < 0.7 * floor(fast).min()              # the ball's shadow, in full only
-    with pytest.raises(ValueError, match="quality"):
-        next(render.iter_frames(m, q, quality="best"))
     path = tmp_path / "v.mp4"
-    assert render.render_video(m, np.tile(m.qpos0, (4, 1)), 0.05, path) is None    # the defaults
+    script = f"""
+import mujoco, numpy as np, pytest
+from mjxgait.output import render
+m = mujoco.MjModel.from_xml_string({_SHADOW_SCENE!r})
+samples = m.vis.quality.offsamples
+q = np.tile(m.qpos0, (1, 1))
+fast, full = (next(render.iter_frames(m, q, width=96, height=64, quality=k)).astype(float)
+              for k in ("fast", "full"))
+assert m.vis.quality.offsamples == samples == 4, m.vis.quality.offsamples
+floor = lambda f: f[-20:, :, :].mean(-1)                        # bottom rows: the floor
+assert floor(full).min() < 0.7 * floor(fast).min(), (floor(full).min(), floor(fast).min())  # shadow in full only
+with pytest.raises(ValueError, match="quality"):
+    next(render.iter_frames(m, q, quality="best"))
+assert render.render_video(m, np.tile(m.qpos0, (4, 1)), 0.05, {str(path)!r}) is None    # the defaults
+"""
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "MUJOCO_GL": "egl"})
+    assert r.returncode == 0, r.stderr[-3000:]
     info = _probe(path)
     assert "480x360" in info and " 30 fps" in info and "Duration: 00:00:00.20" in info, info
