@@ -39,7 +39,7 @@ CASES = [(c, None) for c in CONFIGS] + [(shipped.check_config_name(p), s) for s,
 #: config -> the CI test (not full_check) that rolls it out: its smoke program, and those it
 #: shares (pushes, parameter files of that config), run under full_check only
 ELSEWHERE_IN_CI = {"balance": "test_shipped_balance.py", "human_walk": "test_shipped_params.py",
-                   "human_walk_cpg": "test_shipped_params.py",
+                   "human_walk_cpg": "test_shipped_params.py", "human_walk_compliant": "test_shipped_params.py",
                    "scone_gait10": "test_shipped_params.py", "scone_gait10_push_cma": "test_shipped_params.py",
                    "muscle8_walk": "test_shipped_gait.py",
                    "joint6_walk": "test_architectures_in_rollout.py",
