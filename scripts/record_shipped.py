@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     experiments = {}                     # one Experiment (one compiled rollout) per config
     for p in paths:
         cfg = cfg_of.get(p.stem) or shipped.check_config_name(p)
-        ex = experiments.setdefault(cfg, shipped._experiment(cfg))
+        ex = experiments.setdefault(cfg, shipped.experiment(cfg))
         if args.check:
             rec = json.loads(p.read_text())["meta"]["check"]
             bad = shipped.compare(rec, shipped.measure(p, ex=ex))

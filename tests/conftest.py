@@ -40,10 +40,11 @@ def locked(names) -> bool:
 
 
 def cpu_id() -> str:
-    """This CPU as XLA's CPU back end compiles for it: vendor, model name and a digest of its
-    vector/FMA instruction-set flags (``/proc/cpuinfo``; ``platform.processor()`` elsewhere).
-    XLA generates different code for different CPUs, so float32 results recorded on one
-    can differ in their last bits on another."""
+    """This CPU as XLA's CPU back end compiles for it: vendor, model name, family and model
+    numbers (LLVM picks its target, e.g. znver3, from these: a virtual machine may show only
+    "AMD EPYC" as the name) and a digest of its vector/FMA instruction-set flags
+    (``/proc/cpuinfo``; ``platform.processor()`` elsewhere). XLA generates different code for
+    different CPUs, so float32 results recorded on one can differ in their last bits on another."""
     import hashlib
     import platform
     info = {}
@@ -55,17 +56,21 @@ def cpu_id() -> str:
         return platform.processor() or platform.machine()
     flags = sorted(f for f in info.get("flags", "").split() if f.startswith(("avx", "fma", "sse", "amx", "f16c")))
     digest = hashlib.sha1(" ".join(flags).encode()).hexdigest()[:8]
-    return f"{info.get('vendor_id', '?')} {info.get('model name', '?')} {digest}"
+    return (f"{info.get('vendor_id', '?')} {info.get('model name', '?')} "
+            f"family {info.get('cpu family', '?')} model {info.get('model', '?')} {digest}")
 
 
-def skip_unless_recorded_here(recorded_on: str) -> None:
-    """Skip a test that compares with float bits recorded on the CPU ``recorded_on`` (a
-    :func:`cpu_id`) when this CPU is another, saying why."""
+def recorded_here(recordings: dict):
+    """The float bits recorded on this CPU: ``recordings`` maps a :func:`cpu_id` to what a
+    test recorded there. On a CPU with no recording the test skips, saying why (XLA's CPU
+    code differs between CPUs, so the last bits may move); its behaviour is then checked only
+    within one run, by the tests that compare two code paths in the same process."""
     here = cpu_id()
-    if here != recorded_on:
-        pytest.skip(f"float bits recorded on {recorded_on!r}; this CPU is {here!r}, and XLA's CPU code "
-                    f"differs between CPUs, so the last bits may move (the behaviour is checked within one "
-                    f"run by this file's other tests)")
+    if here not in recordings:
+        pytest.skip(f"float bits recorded on {sorted(recordings)}; this CPU is {here!r}, and XLA's CPU "
+                    f"code differs between CPUs, so the last bits may move (the behaviour is checked "
+                    f"within one run by this file's other tests)")
+    return recordings[here]
 
 
 def rerun_at_default_xla(request) -> bool:

@@ -9,17 +9,17 @@ import pytest
 from mjxgait import build_experiment, load_config
 
 #: human_walk, 0.3 s, shipped parameters, under constraints.txt on the CPU backend at XLA's
-#: default level: final qpos and three sums, as float.hex. First recorded on commit 42aaf75
-#: (before mjxgait.body.muscle) on CI's CPU; re-recorded 2026-12-24 on RECORDED_ON
-#: (conftest.cpu_id), where the old bits differ in the last places (XLA's CPU code differs
-#: between CPUs). Elsewhere the test skips; the shipped rigid gait's re-simulation
-#: (tests/test_shipped_params.py) checks the same rollout within tolerance on any CPU.
-RECORDED_ON = "AuthenticAMD AMD EPYC ddd3bdd8"
+#: default level: final qpos and three sums, as float.hex, per CPU (conftest.cpu_id). First
+#: recorded on commit 42aaf75 (before mjxgait.body.muscle) on CI's CPU; recorded again
+#: 2026-12-24 on the CPU below, where those bits differ in the last places (XLA's CPU code
+#: differs between CPUs). On a CPU with no recording the test skips; the shipped rigid gait's
+#: re-simulation (tests/test_shipped_params.py) checks the same rollout within tolerance on any CPU.
 RIGID_0_3S = {
-    "qpos": ['0x1.6441840000000p-2', '0x1.b3e55c0000000p-1', '-0x1.9c42ac0000000p-4', '0x1.887f3c0000000p-1',
-             '-0x1.24be7e0000000p+0', '0x1.ad27dc0000000p-4', '0x1.2f053e0000000p-7', '-0x1.02ba3e0000000p+0',
-             '-0x1.0edab80000000p-2'],
-    "force": "0x1.3f75af08d5600p+7", "act": "0x1.a7f257a48c000p+7", "angles": "-0x1.a0bc6607e0000p+4"}
+    "AuthenticAMD AMD EPYC family 25 model 1 65d684e5": {
+        "qpos": ['0x1.6441880000000p-2', '0x1.b3e55c0000000p-1', '-0x1.9c42720000000p-4', '0x1.887f360000000p-1',
+                 '-0x1.24be880000000p+0', '0x1.ad27b00000000p-4', '0x1.2ef9e60000000p-7', '-0x1.02ba240000000p+0', '-0x1.0edac40000000p-2'],
+        "force": "0x1.3f75a6ae08a00p+7", "act": "0x1.a7f24ec44c000p+7", "angles": "-0x1.a0bc6a5f20000p+4"},
+}
 
 
 def _locked() -> bool:
@@ -31,8 +31,8 @@ def _locked() -> bool:
 def test_rigid_rollout_bit_identical_to_before_the_muscle_protocol(request):
     if jax.default_backend() != "cpu" or not _locked():
         pytest.skip("values recorded on the CPU backend under constraints.txt")
-    from conftest import rerun_at_default_xla, skip_unless_recorded_here
-    skip_unless_recorded_here(RECORDED_ON)
+    from conftest import recorded_here, rerun_at_default_xla
+    rec = recorded_here(RIGID_0_3S)
     if rerun_at_default_xla(request):
         return
     ex = build_experiment(load_config("human_walk").with_(duration_s=0.3))
@@ -40,9 +40,9 @@ def test_rigid_rollout_bit_identical_to_before_the_muscle_protocol(request):
     res = jax.jit(ex.rollout)(ex.initial_theta()[None].astype(np.float32))
     h = lambda a: [float(x).hex() for x in np.asarray(a, np.float32).ravel()]  # noqa: E731
     s = lambda a: float(np.asarray(a[0]).sum(dtype=np.float64)).hex()  # noqa: E731
-    assert h(res.qpos[0, -1]) == RIGID_0_3S["qpos"]
-    assert s(res.traj.muscle_force) == RIGID_0_3S["force"] and s(res.traj.activation) == RIGID_0_3S["act"]
-    assert s(res.traj.joint_angle) == RIGID_0_3S["angles"]
+    assert h(res.qpos[0, -1]) == rec["qpos"]
+    assert s(res.traj.muscle_force) == rec["force"] and s(res.traj.activation) == rec["act"]
+    assert s(res.traj.joint_angle) == rec["angles"]
 
 
 def test_compliant_ankle_muscles_walk_in_the_rollout():

@@ -196,26 +196,29 @@ def test_chunked_matches_unchunked(spec6):
         assert np.isclose(float(x.mean), float(a.mean), rtol=1e-5)
 
 
-# The CMA trajectory of a fixed seed, recorded on the CPU RECORDED_ON (conftest.cpu_id) under
-# the locked versions at XLA's default optimisation level: best fitness, best theta and
-# final CMA mean (z) / step size, as float.hex of the float32 values. First recorded before
-# the optimize.py split (commit 6b4c9e1) on CI's CPU; re-recorded 2026-12-24 on this CPU,
-# where the old bits differ in the last place with the code of that commit too (XLA's CPU
-# code differs between CPUs). Elsewhere the test skips and test_driver_is_evosax_by_hand
-# checks the same trajectory within one run.
-RECORDED_ON = "AuthenticAMD AMD EPYC ddd3bdd8"
+# The CMA trajectory of a fixed seed, recorded per CPU (conftest.cpu_id) under the locked
+# versions at XLA's default optimisation level: best fitness, best theta and final CMA mean
+# (z) / step size, as float.hex of the float32 values, and the final population. First
+# recorded before the optimize.py split (commit 6b4c9e1) on CI's CPU; recorded again
+# 2026-12-24 on the CPU below, whose bits differ from those in the last places with that
+# commit's code too. On a CPU with no recording the test skips, and
+# test_driver_is_evosax_by_hand checks the same trajectory within one run.
+PRE_SPLIT_KW = {
+    "plain": dict(sigma_init=0.2, population=8, generations=6, seed=7),
+    "ipop": dict(sigma_init=0.2, population=8, generations=9, seed=7, restarts=2, tol_fun=1e9, stall_generations=2),
+}
 PRE_SPLIT = {
-    "plain": (dict(sigma_init=0.2, population=8, generations=6, seed=7), "-0x1.5f426a0000000p+9",
-              ["0x1.c590100000000p-1", "0x1.0c8fe00000000p-1", "-0x1.1a4e200000000p-3", "-0x1.040de80000000p-1",
-               "0x1.a562d00000000p+0", "0x1.35c69e0000000p+2"],
-              ["0x1.ca98880000000p-2", "0x1.ae76740000000p-2", "0x1.206f020000000p-1", "0x1.db7b120000000p-2",
-               "0x1.41ae920000000p-1", "0x1.0839500000000p+0"], "0x1.6393fc0000000p-3", 8),
-    "ipop": (dict(sigma_init=0.2, population=8, generations=9, seed=7, restarts=2, tol_fun=1e9, stall_generations=2),
-             "-0x1.15f9220000000p+7",
-             ["0x1.c102680000000p-1", "0x1.5c31a80000000p+0", "0x1.364d400000000p+0", "0x1.31b0b00000000p+0",
-              "0x1.ec9fb00000000p+0", "0x1.9405580000000p+1"],
-             ["0x1.c788c40000000p-2", "0x1.9eaa180000000p-2", "0x1.c91f580000000p-2", "0x1.ca8ea80000000p-2",
-              "0x1.0a79560000000p-1", "0x1.a542240000000p-1"], "0x1.dc892c0000000p-3", 32),
+    "AuthenticAMD AMD EPYC family 25 model 1 65d684e5": {
+        "plain": ("-0x1.5f42280000000p+9",
+                  ["0x1.c590f80000000p-1", "0x1.0c8ff80000000p-1", "-0x1.1a54800000000p-3", "-0x1.040e300000000p-1",
+                   "0x1.a562c00000000p+0", "0x1.35c66e0000000p+2"],
+                  ["0x1.ca989e0000000p-2", "0x1.ae76520000000p-2", "0x1.206ed60000000p-1", "0x1.db7af20000000p-2",
+                   "0x1.41ae840000000p-1", "0x1.0839440000000p+0"], "0x1.6393fe0000000p-3", 8),
+        "ipop": ("-0x1.15fb0c0000000p+7",
+                 ["0x1.c102880000000p-1", "0x1.5c31b00000000p+0", "0x1.364d580000000p+0", "0x1.31b0700000000p+0",
+                  "0x1.eca0000000000p+0", "0x1.9405500000000p+1"],
+                 ["0x1.c788b00000000p-2", "0x1.9eaa4a0000000p-2", "0x1.c91f020000000p-2", "0x1.ca8ea80000000p-2",
+                  "0x1.0a795a0000000p-1", "0x1.a542120000000p-1"], "0x1.dc892c0000000p-3", 32)},
 }
 
 
@@ -225,7 +228,7 @@ def _locked() -> bool:
     return locked(("jax", "jaxlib", "evosax", "flax", "numpy"))
 
 
-@pytest.mark.parametrize("case", sorted(PRE_SPLIT))
+@pytest.mark.parametrize("case", sorted(PRE_SPLIT_KW))
 def test_trajectory_bit_identical_to_pre_split(spec6, case, request):
     """The CMA trajectory of a fixed seed did not move in the split of optimize.py into
     cmaes/checkpoint/callbacks/driver (bit for bit; float32 on the CPU backend, XLA's default
@@ -233,12 +236,11 @@ def test_trajectory_bit_identical_to_pre_split(spec6, case, request):
     others: skipped there)."""
     if jax.default_backend() != "cpu" or not _locked():
         pytest.skip("values recorded on the CPU backend under constraints.txt")
-    from conftest import rerun_at_default_xla, skip_unless_recorded_here
-    skip_unless_recorded_here(RECORDED_ON)
+    from conftest import recorded_here, rerun_at_default_xla
+    best, theta, mean, std, pop = recorded_here(PRE_SPLIT)[case]
     if rerun_at_default_xla(request):
         return
-    kw, best, theta, mean, std, pop = PRE_SPLIT[case]
-    r = run_cmaes(rosenbrock, spec6, CMAConfig(**kw), progress=False)
+    r = run_cmaes(rosenbrock, spec6, CMAConfig(**PRE_SPLIT_KW[case]), progress=False)
     hexes = lambda a: [float(x).hex() for x in np.asarray(a, np.float32)]  # noqa: E731
     assert float(r.best_fitness).hex() == best and hexes(r.best_theta) == theta
     assert hexes(r.state.es.mean) == mean and float(r.state.es.std).hex() == std and r.population == pop
@@ -252,7 +254,7 @@ def test_driver_is_evosax_by_hand(spec6):
     schedule differently at its default level (seen: the step size's last bit)."""
     from mjxgait.search.bounds import _box_maps
     from mjxgait.search.cmaes import strategy
-    cfg = CMAConfig(**PRE_SPLIT["plain"][0])
+    cfg = CMAConfig(**PRE_SPLIT_KW["plain"])
     es, params = strategy(cfg, spec6.n_free, cfg.population)
     box, _ = _box_maps(cfg.bounds, jnp.asarray(spec6.lower()), jnp.asarray(spec6.upper()))
 
@@ -410,3 +412,10 @@ def test_max_wall_s_ends_the_run_normally(spec6, tmp_path):
     assert r.stop_reason == "wall_time" and r.generations == 1
     assert (tmp_path / "best_params.json").is_file() and (tmp_path / "checkpoint.npz").is_file()
     assert CMAConfig(max_wall_s=5.0).fingerprint() == CMAConfig().fingerprint()   # resumable with another limit
+
+
+def test_recorded_bits_of_another_cpu_skip_saying_why():
+    from conftest import cpu_id, recorded_here
+    assert recorded_here({cpu_id(): 3}) == 3
+    with pytest.raises(pytest.skip.Exception, match="XLA's CPU code differs between CPUs"):
+        recorded_here({"GenuineIntel Some Xeon family 6 model 85 0000abcd": 3})

@@ -28,7 +28,7 @@ PARAMS.sort(key=lambda p: (shipped.check_config_name(p), p.stem))
 
 @functools.lru_cache(maxsize=None)
 def experiment(config: str):
-    return shipped._experiment(config)
+    return shipped.experiment(config)
 
 
 def test_every_shipped_file_records_its_check_and_versions():

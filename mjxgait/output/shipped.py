@@ -62,7 +62,7 @@ def measure(path: Path, *, config: str | None = None, say=None, ex=None) -> dict
     from mjxgait.analysis.gait import summary as gait_summary
     from mjxgait.core.versions import installed_versions
     from mjxgait.output.report import evaluate_one
-    ex = ex or _experiment(config or check_config_name(path))
+    ex = ex or experiment(config or check_config_name(path))
     cfg = ex.cfg
     ev = evaluate_one(ex, ex.spec.load(Path(path)), say=say)
     m, g = ev["res"].metrics, ev["gait_summary"]
@@ -81,7 +81,9 @@ def measure(path: Path, *, config: str | None = None, say=None, ex=None) -> dict
     }
 
 
-def _experiment(config: str):
+def experiment(config: str):
+    """The Experiment of config ``config`` (a name or path), to share one compiled rollout
+    between the files of that config (``ex=`` of :func:`measure`, :func:`jitter`, :func:`record`)."""
     from mjxgait.scenario.config import load_config
     from mjxgait.scenario.experiment import build_experiment
     return build_experiment(load_config(config))
@@ -98,7 +100,7 @@ def jitter(path: Path, *, config: str | None = None, runs: int = JITTER_RUNS, ep
     from mjxgait.analysis.gait import summary as gait_summary
     from mjxgait.body import sim
     from mjxgait.output.report import gait_kw
-    ex = ex or _experiment(config or check_config_name(path))
+    ex = ex or experiment(config or check_config_name(path))
     gm, cfg = ex.gm, ex.sim_cfg
     P = ex.expand(jnp.asarray(ex.spec.load(Path(path)), jnp.float32)[None])[0]
     starts = jitter_starts(ex, runs=runs, eps=eps, seed=seed)
@@ -140,15 +142,24 @@ def _flat(v) -> list:
     return [None if x is None else float(x) for x in (v if isinstance(v, (list, tuple)) else [v])]
 
 
+def _size(v) -> float:
+    """The largest |value| of a number or per-foot list (0 when none is measured)."""
+    return max((abs(x) for x in _flat(v) if x is not None), default=0.0)
+
+
+def default_tolerance(key: str, value) -> float:
+    """The fixed tolerance of number ``key`` recorded as ``value``: :data:`TOLERANCE`, of
+    ``|value|`` for the :data:`RELATIVE` ones."""
+    return TOLERANCE[key] * (_size(value) if key in RELATIVE else 1.0)
+
+
 def spread(plain: dict, runs: list[dict], key: str) -> float | None:
     """(max - min) / |plain| of ``key`` over the plain run and the jittered ``runs`` (every
     foot of a per-foot value); None where a value is missing or the plain value is 0."""
     vals = _flat(plain[key]) + [x for r in runs for x in _flat(r[key])]
-    ref = max(abs(x) for x in _flat(plain[key]) if x is not None) if any(
-        x is not None for x in _flat(plain[key])) else 0.0
-    if any(x is None for x in vals) or not ref:
+    if any(x is None for x in vals) or not _size(plain[key]):
         return None
-    return (max(vals) - min(vals)) / ref
+    return (max(vals) - min(vals)) / _size(plain[key])
 
 
 def spread_defects(plain: dict, runs: list[dict]) -> list[str]:
@@ -182,9 +193,7 @@ def claims(plain: dict, runs: list[dict]) -> tuple[list[str], list[str], dict]:
         (claimed if all(c is not None and c >= EDGE_MARGIN for c in cs) else near).append(b)
     tol = {}
     for k in TOLERANCE:
-        base = TOLERANCE[k] * (max((abs(x) for x in _flat(plain[k]) if x is not None), default=0.0)
-                               if k in RELATIVE else 1.0)
-        base = max(base, FLOOR.get(k, 0.0))
+        base = max(default_tolerance(k, plain[k]), FLOOR.get(k, 0.0))
         devs = [abs(a - b) for r in runs for a, b in zip(_flat(r[k]), _flat(plain[k]))
                 if a is not None and b is not None]
         tol[k] = round(max(base, JITTER_FACTOR * max(devs, default=0.0)), 4)
@@ -199,9 +208,7 @@ def _differs(key: str, rec, got, tol: float | None = None) -> bool:
     rec, got = float(rec), float(got)
     if not (math.isfinite(rec) and math.isfinite(got)):
         return math.isfinite(rec) != math.isfinite(got)
-    if tol is None:
-        tol = TOLERANCE[key] * (abs(rec) if key in RELATIVE else 1.0)
-    return abs(rec - got) > tol
+    return abs(rec - got) > (default_tolerance(key, rec) if tol is None else tol)
 
 
 def compare(recorded: dict, measured: dict) -> list[str]:
@@ -231,7 +238,7 @@ def record(path: Path, *, config: str | None = None, say=None, runs: int = JITTE
     jitter's spread and ``defects``, :func:`spread_defects`) and ``meta.versions`` into it
     (other entries kept). Returns the block."""
     path = Path(path)
-    ex = ex or _experiment(config or check_config_name(path))
+    ex = ex or experiment(config or check_config_name(path))
     plain = measure(path, config=config, say=say, ex=ex)
     return write_check(path, check_block(plain, jitter(path, runs=runs, ex=ex)))
 
