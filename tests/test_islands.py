@@ -32,11 +32,12 @@ def _rosen(row):
     return -jnp.sum(100.0 * (x[1:] - x[:-1] ** 2) ** 2 + (1.0 - x[:-1]) ** 2)
 
 
-def rosen_fitness(theta):
+def rosen_fitness(theta, island=None):
     """Minus a shifted Rosenbrock function (higher is better), one row at a time: XLA's
     vectorised arithmetic over a (24, n) batch can round one candidate differently from a
     (8, n) batch (seen: 1 ulp), which is a property of the fitness, not of the search; the
-    row-by-row map gives every candidate the same program whatever the batch."""
+    row-by-row map gives every candidate the same program whatever the batch. ``island``
+    (the island of each candidate) is not needed: every island has the same objective."""
     return jax.lax.map(_rosen, theta), jnp.zeros(theta.shape[0], bool), {"sim_s": jnp.ones(theta.shape[0])}
 
 
@@ -98,7 +99,7 @@ def jax_leaves(tree):
 def test_a_best_that_does_not_reproduce_is_never_reported():
     """A lucky batch: candidates at odd batch positions score 100 more in the batch than
     they really do. The verified best never carries such a score."""
-    def lucky(theta):
+    def lucky(theta, island):
         f, failed, terms = rosen_fitness(theta)
         luck = jnp.where(jnp.arange(theta.shape[0]) % 2 == 1, 100.0, 0.0)
         return f + luck, failed, terms

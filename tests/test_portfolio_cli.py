@@ -64,7 +64,8 @@ def test_islands_have_their_own_objective():
     ex = build_experiment(load_config(None, TINY + ["scenarios.reduce=mean"]))
     pp = build_portfolio(ex)
     theta = np.repeat(ex.initial_theta()[None], 8, axis=0).astype(np.float32)
-    fit, failed, terms = jax.device_get(jax.jit(pp.fitness_fn)(theta))
+    island = np.repeat(np.arange(2, dtype=np.int32), 4)
+    fit, failed, terms = jax.device_get(jax.jit(pp.fitness_fn)(theta, island))
     assert not failed.any() and pp.terms == ("distance", "speed_band", "xcorr")
     np.testing.assert_allclose(fit[4:] - fit[:4], terms["speed_band"][4:], atol=1e-5)
     assert np.all(terms["speed_band"][4:] < 0)                    # this gait is outside [0.5, 0.7] m/s

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mjxgait.core._mjx import mjx
+from mjxgait.core._mjx import local_device, mjx
 
 from mjxgait.body import muscle as msl
 from mjxgait.core.resources import model_path, models_dir
@@ -138,8 +138,8 @@ class GaitModel:
             if qvel is not None:
                 d.qvel[:] = np.asarray(qvel, np.float64)
             mujoco.mj_forward(self.mj_model, d)
-            return mjx.put_data(self.mj_model, d, impl="jax")
-        d = mjx.make_data(self.mjx_model)
+            return mjx.put_data(self.mj_model, d, device=local_device(), impl="jax")
+        d = mjx.make_data(self.mjx_model, device=local_device(), impl="jax")
         d = d.replace(qpos=jnp.asarray(q, d.qpos.dtype))
         if qvel is not None:
             d = d.replace(qvel=jnp.asarray(qvel, d.qvel.dtype))
@@ -299,7 +299,7 @@ def load_model(name_or_path: str | Path = "gait2d", *, timestep: float | None = 
     mp = msl.MuscleParams(*(np.asarray(x, np.float32)[comp] for x in (
         fmax, lopt, lslack, pen, vmax, np.full(len(act), tendon_strain), np.full(len(act), fiber_damping))))
     return GaitModel(
-        name=path.stem, path=path, mj_model=m, mjx_model=mjx.put_model(m, impl="jax"),
+        name=path.stem, path=path, mj_model=m, mjx_model=mjx.put_model(m, device=local_device(), impl="jax"),
         timestep=float(m.opt.timestep), muscle_actuator_ids=act,
         muscle_act_adr=np.asarray(m.actuator_actadr[act] + m.actuator_actnum[act] - 1, np.int32),
         joint_qpos=m.jnt_qposadr[jnt].astype(np.int32), joint_qvel=m.jnt_dofadr[jnt].astype(np.int32),

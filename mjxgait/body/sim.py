@@ -28,7 +28,7 @@ from mjxgait.body import model as mdl
 from mjxgait.body.fibers import compliant_mtu, fiber_state
 from mjxgait.body.harness import apply_harness
 from mjxgait.body.init_state import INIT_POSES, InitState, ids_of, init_state_mjdata, pose_qpos
-from mjxgait.core._mjx import mjx
+from mjxgait.core._mjx import local_device, mjx
 from mjxgait.core.batching import map_chunked
 from mjxgait.core.controller import Controller
 from mjxgait.core.schema import ConfigSchema, HarnessConfig, SimSection, default_of
@@ -214,7 +214,7 @@ def initial_data(gm: "mdl.GaitModel", cfg: SimConfig) -> mjx.Data:
     if cfg.init_state is None:
         qvel = jnp.zeros(gm.mj_model.nv).at[gm.pelvis_qvel[0]].set(cfg.init_speed)
         return gm.make_data(qpos=pose_qpos(gm, cfg.init_pose), qvel=qvel)
-    return mjx.put_data(gm.mj_model, init_state_mjdata(gm, cfg), impl="jax")
+    return mjx.put_data(gm.mj_model, init_state_mjdata(gm, cfg), device=local_device(), impl="jax")
 
 
 def _stepper(gm: "mdl.GaitModel", ctrl: Controller, cfg: SimConfig, p: jax.Array, scen: jax.Array | None = None):

@@ -247,6 +247,41 @@ def run_main(fn, argv=None) -> int:
             warnings.simplefilter("always", ConfigWarning)
             warnings.showwarning = _warning_printer(warnings.showwarning)
             return fn(argv) or 0
+    except BaseException as e:
+        from mjxgait.search import distributed
+        if isinstance(e, SystemExit) or not distributed.active():
+            return _one_process_error(e)
+        _end_distributed(e)
+
+
+def _end_distributed(e: BaseException):
+    """One of several processes (:mod:`mjxgait.search.distributed`) failed: one ``error:`` line
+    (with the resume hint once the run has a checkpoint), then exit at once, skipping the
+    runtime's shutdown barrier, which would wait for processes that are gone (code 3 for a
+    lost process, 2 for the user's input, 130 for Ctrl-C, 1 for a bug, after its traceback)."""
+    import traceback
+    from mjxgait.search import distributed
+    run_dir = getattr(e, "run_dir", None)
+    hint = f"; the last checkpoint stands: continue with --resume {run_dir}" if run_dir is not None else ""
+    lost = distributed.lost_process_message(e)
+    if lost is not None:
+        msg, code = lost, 3
+    elif isinstance(e, KeyboardInterrupt):
+        msg, code = f"process {distributed.process_index()} interrupted", 130
+    elif isinstance(e, _user_errors()):
+        msg, code = str(e), 2
+    else:
+        traceback.print_exc()
+        msg, code = f"process {distributed.process_index()} failed ({type(e).__name__}: {e})", 1
+    print(f"error: {msg}{hint}", file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os._exit(code)
+
+
+def _one_process_error(e: BaseException) -> int:
+    """The exits of :func:`run_main` in a process of its own."""
+    try:
+        raise e
     except KeyboardInterrupt as e:
         run_dir = getattr(e, "run_dir", None)      # set by the sweep once its folder exists
         hint = f"; continue with --resume {run_dir}" if run_dir is not None else ""

@@ -8,16 +8,20 @@ batch. --budget-s ends the call before the generation that would pass it (a GPU 
 limit); --resume DIR continues exactly from DIR/portfolio.npz, on any device. Writes
 config.toml, portfolio.npz, history.csv, islands.csv, best_params.json and summary.json
 (the Python API: mjxgait.run_portfolio). --export K FILE writes island K's best of a run
-(--out DIR or --resume DIR) as a parameter file for simulate --params.
+(--out DIR or --resume DIR) as a parameter file for simulate --params. --processes N runs it
+as N joined processes on this host, the islands split over all their devices (across hosts:
+the JAX_* environment; docs/distributed.md).
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
 
 from mjxgait.cli.common import add_config_args, check_out_dir, list_or_require_config, run_main, setup_jax_env
 from mjxgait.cli.console import make_parser
+from mjxgait.cli.launch import add_process_args, join, launch_local, local_argv
 
 
 def _parser():
@@ -30,6 +34,7 @@ def _parser():
     ap.add_argument("--export", nargs=2, default=None, metavar=("K", "FILE"),
                     help="write island K's verified best of the run in --out/--resume DIR to FILE and exit")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_process_args(ap)
     return ap
 
 
@@ -69,11 +74,19 @@ def _main(argv=None) -> int:
         if (out / "portfolio.npz").exists():
             raise ConfigError(f"{out} already holds a portfolio; use --resume {out} or another --out")
         check_out_dir(out, create=False)
+    if args.processes is not None and args.processes < 1:
+        raise ConfigError(f"--processes must be >= 1, got {args.processes}")
+    if args.processes and args.processes > 1 and "JAX_PROCESS_ID" not in os.environ:
+        return launch_local("mjxgait.portfolio", local_argv(sys.argv[1:] if argv is None else list(argv), out),
+                            args.processes, out)
     setup_jax_env()
+    join(args, ap)
     from mjxgait.cli.api.portfolio import run_portfolio
     from mjxgait.cli.progress import Progress
     r = run_portfolio(cfg, out, resume=args.resume is not None, budget_s=args.budget_s,
                       progress=not args.quiet, say=Progress(args.quiet))
+    if args.quiet:
+        return 0
     s, c = r.summary, r.summary["calls"][-1]
     rate = c.get("sim_s_per_s")
     print(f"[mjxgait] {s['generations']} generations ({s['stop_reason']}), this call {c['generations']} in "

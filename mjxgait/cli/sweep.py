@@ -1,4 +1,4 @@
-"""``python -m mjxgait.sweep [CONFIG] [--set key=value ...] [--out DIR] [--resume DIR]``
+"""``python -m mjxgait.sweep [CONFIG] [--set key=value ...] [--out DIR] [--resume DIR] [--processes N]``
 
 Searches controller parameters with CMA-ES (evosax) on the batched MJX rollout, optionally
 refines the best by gradient ascent (optax), and writes to its run folder: the resolved
@@ -12,16 +12,20 @@ each, named in ``names``), its ``fitness`` in the search (NaN where the rollout 
 marked in ``failed``), every objective term as ``term.<name>``, and the ``generation`` and
 ``restart`` counters. With no CONFIG it runs the embedded default (a small sweep that
 finishes in minutes on a laptop CPU). The same from Python: ``mjxgait.run_sweep``
-(:mod:`mjxgait.cli.api.sweep`).
+(:mod:`mjxgait.cli.api.sweep`). ``--processes N`` runs it as N joined processes on this host,
+the population split over all their devices (across hosts: the ``JAX_*`` environment;
+:mod:`mjxgait.cli.launch`, docs/distributed.md).
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
 
 from mjxgait.cli.common import add_config_args, check_out_dir, list_or_require_config, run_main, setup_jax_env
 from mjxgait.cli.console import make_parser
+from mjxgait.cli.launch import add_process_args, join, launch_local, local_argv
 
 
 def _parser():
@@ -38,6 +42,7 @@ def _parser():
                          "overrides optimizer.devices; the population must be a multiple of N; "
                          "a resume may change it). On CPU, virtual devices need XLA_FLAGS="
                          "--xla_force_host_platform_device_count=N")
+    add_process_args(ap)
     return ap
 
 
@@ -67,7 +72,13 @@ def _main(argv=None) -> int:
             raise ConfigError(f"{out} already holds a run; use --resume {out} or another --out")
         check_out_dir(out, allow_nonempty=args.force, hint="use --force to start a run there, or another --out",
                       create=False)
+    if args.processes is not None and args.processes < 1:
+        raise ConfigError(f"--processes must be >= 1, got {args.processes}")
+    if args.processes and args.processes > 1 and "JAX_PROCESS_ID" not in os.environ:
+        return launch_local("mjxgait.sweep", local_argv(sys.argv[1:] if argv is None else list(argv), out),
+                            args.processes, out)
     setup_jax_env()
+    join(args, ap)
     from mjxgait.cli.api.sweep import run_sweep
     from mjxgait.cli.progress import Progress, r4
     resume = args.resume is not None

@@ -213,7 +213,7 @@ class OptimizerSection(Section):
                             range=(0.0, 10.0))
     bounds: str = key("reflect", "box handling (mjxgait.search.cmaes)", choices=("reflect", "sigmoid"))
     restarts: int = key(0, "IPOP restarts at most", range=(0, 1000))
-    devices: int = key(1, "shard the population over N local devices; 0 = all")
+    devices: int = key(1, "shard the population over N local devices; 0 = all; a run of several processes uses all of theirs (docs/distributed.md)")
     checkpoint_every: int = key(1, "generations between checkpoints", range=(0, None))
     init: str = key("defaults", "initial mean: parameter defaults or `sweeps/params/<name>.json`",
                     choices=("defaults", "shipped"))

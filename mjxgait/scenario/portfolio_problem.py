@@ -39,7 +39,8 @@ class PortfolioProblem(NamedTuple):
     """``starts``: one :class:`IslandStart` per island; ``terms``: the objective terms any
     island weighs; ``objectives (K, len(terms) + 3)``: each island's weights, target speed,
     speed band; ``scenario_names (S,)``, ``scenario_rows (S, len(SCENARIO_FIELDS))``;
-    ``fitness_fn(theta (K*pop, n_free)) -> (fitness, failed, terms)`` (the search batch);
+    ``fitness_fn(theta (B, n_free), island (B,)) -> (fitness, failed, terms)`` (the search
+    batch, or one device's block of whole islands: :mod:`mjxgait.search.islands`);
     ``verify_fn(theta (K, n_free), mask (K,)) -> score (K,)`` (each proposal re-evaluated
     outside the search batch: see :func:`make_verify`)."""
 
@@ -200,11 +201,13 @@ def build_portfolio(ex: Experiment, load: Callable | None = None) -> PortfolioPr
     K, pop = len(starts), cfg.optimizer.population
     if stages and any(np.ceil(k * pop) < 1 for k in keep):
         raise ConfigError("optimizer.fidelity.keep leaves no candidate of an island")
-    score = block_score(ex, terms, rows.shape[0], stages=stages, keep=keep, groups=K)
-    obj_rows = jnp.repeat(jnp.asarray(objectives), pop, axis=0)           # (K * pop, T + 3)
+    objs = jnp.asarray(objectives)                                       # (K, T + 3)
 
-    def fitness_fn(theta):
-        fit, t = score(inputs(ex, theta, obj_rows, rows))
+    def fitness_fn(theta, island):
+        """A block of whole islands (all K, or one device's share): ``theta (B, n_free)``,
+        ``island (B,)`` the island of each candidate."""
+        score = block_score(ex, terms, rows.shape[0], stages=stages, keep=keep, groups=theta.shape[0] // pop)
+        fit, t = score(inputs(ex, theta, objs[island], rows))
         return fit, t.pop("failed") > 0, t
 
     return PortfolioProblem(starts, terms, objectives, names, rows, fitness_fn,

@@ -203,8 +203,10 @@ def init_state(spec: ParamSpec, cfg: CMAConfig, *, theta0=None, population: int 
 def evaluate(fitness_fn: Callable, theta, chunk: int | None, per_candidate: bool):
     """``theta (pop, n_free)`` -> fitness ``(pop,)`` float32, failed ``(pop,)`` bool (given
     mask or non-finite fitness) and terms (dict of ``(pop,)`` float32, maybe empty);
-    ``chunk`` candidates at a time (:func:`~mjxgait.core.batching.map_chunked`)."""
-    pop = theta.shape[0]
+    ``chunk`` candidates at a time (:func:`~mjxgait.core.batching.map_chunked`). ``theta``
+    may be a tuple of arrays with the population axis first (the islands' ``(theta,
+    island)``), handed to ``fitness_fn`` as one tuple."""
+    pop = jax.tree.leaves(theta)[0].shape[0]
     out = map_chunked(fitness_fn, theta, chunk, batched=not per_candidate)
     out = tuple(out) if isinstance(out, (tuple, list)) else (out,)
     if not 1 <= len(out) <= 3:

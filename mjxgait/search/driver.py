@@ -8,6 +8,10 @@ callback's ``on_generation`` returning True (``"callback"``); each ends normally
 final checkpoint and outputs). An exception (e.g. KeyboardInterrupt) ends it without
 ``on_end``: the last checkpoint (at the latest the one of generation 0, written before the
 first compile) resumes bit-identically to an uninterrupted run.
+
+Several processes (:mod:`mjxgait.search.distributed`): every process runs this loop on the
+same replicated state; the stop decision is process 0's, and only process 0 writes the run
+folder (the others read its checkpoint on a resume).
 """
 from __future__ import annotations
 
@@ -24,6 +28,10 @@ from mjxgait.core.params import ParamSpec
 from mjxgait.search.callbacks import Callback, CompileEvent, GenerationInfo, RunStart, standard_callbacks
 from mjxgait.search.checkpoint import HISTORY_COLUMNS, CheckpointError, load_checkpoint, read_checkpoint_meta
 from mjxgait.search.cmaes import CMAConfig, OptState, init_state, make_generation, maybe_restart
+from mjxgait.search.distributed import agree, is_leader
+
+#: The stop reasons (``CMAResult.stop_reason``).
+STOPS = ("generations", "target", "wall_time", "callback")
 
 
 class CMAResult(NamedTuple):
@@ -85,7 +93,8 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
     are called after those. ``resume=True`` continues from ``out_dir/checkpoint.npz``
     bit-identically to an uninterrupted run (``"auto"``: only if it exists). ``mesh``: see
     :func:`~mjxgait.search.cmaes.make_generation` (default ``cfg.mesh()`` from
-    ``cfg.devices``); the result is the same for any device count.
+    ``cfg.devices``); the result is the same for any device count. In a run of several
+    processes only process 0 writes ``out_dir``; the others only read its checkpoint.
     """
     out = Path(out_dir) if out_dir is not None else None
     ckpt = out / "checkpoint.npz" if out is not None else None
@@ -93,8 +102,8 @@ def run_cmaes(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, *, out_dir=
     if resume and (out is None or (resume is True and not ckpt.is_file())):
         raise FileNotFoundError(f"resume requested but no checkpoint at {ckpt}")
     start = checkpoint_start(ckpt, spec, cfg) if resume and ckpt.is_file() else fresh_start(spec, cfg, theta0)
-    cbs = standard_callbacks(out, spec, checkpoint_every=checkpoint_every, progress=progress,
-                             best_params=best_params) + list(callbacks)
+    cbs = standard_callbacks(out if is_leader() else None, spec, checkpoint_every=checkpoint_every,
+                             progress=progress, best_params=best_params) + list(callbacks)
     return drive(fitness_fn, start, cbs, per_candidate=per_candidate, mesh=mesh)
 
 
@@ -159,6 +168,7 @@ def drive(fitness_fn: Callable, start: RunStart, callbacks: Sequence[Callback], 
                 stop_reason = "wall_time"
             if any(stop):
                 stop_reason = "callback"
+            stop_reason = STOPS[agree(STOPS.index(stop_reason))]      # several processes: process 0's
             if stop_reason != "generations":
                 break
         best_theta = np.asarray(state.best_theta)

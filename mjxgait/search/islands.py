@@ -10,10 +10,16 @@ island's seed and start (tested bit for bit on an analytic fitness: ``tests/test
 the ask/tell cost is small next to the rollout.
 
 Conventions (as :mod:`mjxgait.search.cmaes`): fitness higher is better; ``theta`` bounded;
-``fitness_fn(theta (K*pop, n_free)) -> (fitness, failed, terms)`` with candidate ``r``
-belonging to island ``r // pop`` (the caller gives islands their own objective by indexing
-per-island arrays with that). Restarts are per island and keep the population (evosax's
-shapes, hence the compiled program, stay fixed): :func:`restart_island`.
+``fitness_fn(theta (B, n_free), island (B,) int32) -> (fitness, failed, terms)``: a block of
+B candidates (all ``K * pop`` at once, or one device's share: below) and the island each
+belongs to, ``island[r] = r // pop`` over the whole batch (the caller gives islands their
+own objective by indexing per-island arrays with it). Restarts are per island and keep the
+population (evosax's shapes, hence the compiled program, stay fixed): :func:`restart_island`.
+
+Over several devices (a ``mesh``, also one spanning several processes:
+:mod:`mjxgait.search.sharding`) the batch is split into contiguous blocks of whole islands,
+``K / n_devices`` per device; the asks and tells run in every process on its identical copy
+of the states.
 """
 from __future__ import annotations
 
@@ -27,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxgait.core.params import ParamSpec
+from mjxgait.search import sharding
 from mjxgait.search.bounds import _box_maps
 from mjxgait.search.cmaes import CMAConfig, GenStats, ask, evaluate, init_state, maybe_restart, strategy, tell
 
@@ -73,11 +80,12 @@ def split_keys(keys):
 
 
 def make_island_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, n_islands: int,
-                           population: int | None = None):
+                           population: int | None = None, mesh=None):
     """``generation(states, subkeys (K, 2)) -> (states, stats)``: ``states`` and ``stats`` are
     lists of K per-island :class:`OptState` / :class:`GenStats` (``stats[k].theta (pop,
     n_free)``, ...). ``fitness_fn`` sees all ``K * pop`` candidates at once (module
-    docstring), in blocks of ``cfg.chunk`` when set.
+    docstring), in blocks of ``cfg.chunk`` when set; with ``mesh`` (1-D, axis ``"pop"``, its
+    size dividing K) each device evaluates its block of whole islands.
 
     Every island's ask and tell is one call of the same jitted single-island program (and
     the evaluation one call over the whole batch), so an island's arithmetic cannot depend on
@@ -90,15 +98,20 @@ def make_island_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig
     es, params = strategy(cfg, spec.n_free, pop)
     lo, hi = jnp.asarray(spec.lower()), jnp.asarray(spec.upper())
     box, _ = _box_maps(cfg.bounds, lo, hi)
-    evaluate_all = functools.partial(evaluate, fitness_fn, chunk=cfg.chunk, per_candidate=False)
+    if mesh is not None and mesh.size > 1 and K % mesh.size:
+        raise ValueError(f"{K} islands do not split over the {mesh.size} devices: use a multiple of {mesh.size}")
+    mesh = mesh if mesh is not None and mesh.size > 1 else None
+    evaluate_all = functools.partial(evaluate, lambda a: fitness_fn(*a), chunk=cfg.chunk, per_candidate=False)
     ask_j = jax.jit(lambda st, key: _asked(es, params, box, st, key))
     tell_j = jax.jit(lambda st, a, f, fl, tm: tell(es, params, box, st, a[0], a[1], a[2], f, fl, tm, a[3]))
+    batch = sharding.jit_sharded(lambda th, isl: evaluate_all((th, isl)), mesh, n_args=2)
+    island = jnp.repeat(jnp.arange(K, dtype=jnp.int32), pop)
 
-    @jax.jit
+    cut = lambda x: tuple(x[k * pop:(k + 1) * pop] for k in range(K))    # noqa: E731
+    split_j = jax.jit(lambda fit, failed, terms: (cut(fit), cut(failed), {n: cut(v) for n, v in terms.items()}))
+
     def eval_j(thetas):
-        fit, failed, terms = evaluate_all(jnp.concatenate(thetas))
-        cut = lambda x: tuple(x[k * pop:(k + 1) * pop] for k in range(K))    # noqa: E731
-        return cut(fit), cut(failed), {name: cut(v) for name, v in terms.items()}
+        return split_j(*batch(jnp.concatenate(thetas), island))
 
     def generation(states, subkeys):
         t0 = time.perf_counter()
@@ -111,7 +124,7 @@ def make_island_generation(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig
         generation.timing = dict(ask_s=t1 - t0, evaluate_s=t2 - t1, tell_s=time.perf_counter() - t2)
         return [o[0] for o in out], [o[1] for o in out]
 
-    generation.population, generation.n_islands = pop, K
+    generation.population, generation.n_islands, generation.mesh = pop, K, mesh
     return generation
 
 

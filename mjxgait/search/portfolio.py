@@ -37,6 +37,7 @@ from mjxgait.core.params import ParamSpec
 from mjxgait.search.checkpoint import CheckpointError, _savez_atomic
 from mjxgait.search.cmaes import CMAConfig, _strong
 from mjxgait.search import islands as isl
+from mjxgait.search.distributed import agree, is_leader
 
 #: Columns of the portfolio history (one row per island per generation).
 PORTFOLIO_COLUMNS = ("generation", "island", "best", "mean", "n_failed", "sigma", "wall_s",
@@ -113,12 +114,16 @@ def _device() -> str:
 def run_portfolio(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, starts: Sequence[isl.IslandStart], *,
                   verify_fn: Callable | None = None, verify_every: int = 1, verify_tol: float = 0.0,
                   checkpoint=None, resume: bool = False, budget_s: float | None = None,
-                  fingerprint_extra: dict | None = None, on_generation: Callable | None = None) -> PortfolioResult:
+                  fingerprint_extra: dict | None = None, on_generation: Callable | None = None,
+                  mesh=None) -> PortfolioResult:
     """Run the portfolio to ``cfg.generations`` generations in all, or until this call's
     ``budget_s`` [s] would be passed by one more generation (then ``stop_reason="budget"``);
     ``cfg.max_wall_s`` stops after the generation that passes it. ``checkpoint``: the npz path
     written after every generation and at the end (``resume=True``: continue from it).
-    ``on_generation(info dict)`` gets the generation number, the host stats and timings."""
+    ``on_generation(info dict)`` gets the generation number, the host stats and timings.
+    ``mesh``: the devices the islands are split over (default ``cfg.mesh()``, from
+    ``cfg.devices``; across processes every process's: :mod:`mjxgait.search.distributed`);
+    only process 0 writes the checkpoint."""
     K = len(starts)
     fp = fingerprint(cfg, starts, fingerprint_extra)
     states, keys = isl.init_islands(spec, cfg, starts)
@@ -129,10 +134,12 @@ def run_portfolio(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, starts:
             raise CheckpointError(f"portfolio checkpoint {checkpoint} was written with other settings")
         history = [list(r) for r in history]
     cfgs = [isl.island_config(cfg, s) for s in starts]
-    gen = isl.make_island_generation(fitness_fn, spec, cfg, K)
+    gen = isl.make_island_generation(fitness_fn, spec, cfg, K, mesh=cfg.mesh() if mesh is None else mesh)
+    checkpoint_w = checkpoint if is_leader() else None       # several processes: process 0 writes
     t0 = time.perf_counter()
     wall0 = float(meta["wall_s"])
-    call = dict(device=_device(), generations=0, wall_s=0.0, compile_s=0.0, generation_s=0.0,
+    call = dict(device=_device(), devices=1 if gen.mesh is None else gen.mesh.size, processes=jax.process_count(),
+                generations=0, wall_s=0.0, compile_s=0.0, generation_s=0.0,
                 verify_s=0.0, host_s=0.0, checkpoint_s=0.0, sim_s=0.0, candidates=K * gen.population, resumed=bool(resume))
     stop, last, t_gen, steady_sim = "generations", None, None, 0.0
 
@@ -162,7 +169,7 @@ def run_portfolio(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, starts:
 
     while meta["generation"] < cfg.generations:
         elapsed = time.perf_counter() - t0
-        if budget_s is not None and t_gen is not None and elapsed + 1.5 * t_gen > budget_s:
+        if agree(budget_s is not None and t_gen is not None and elapsed + 1.5 * t_gen > budget_s):
             stop = "budget"
             break
         keys, sub = isl.split_keys(keys)
@@ -210,10 +217,10 @@ def run_portfolio(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, starts:
         call["host_s"] += time.perf_counter() - th - (call["verify_s"] - v0)
         tc = time.perf_counter()
         call["wall_s"] = tc - t0
-        if checkpoint is not None:
-            save(checkpoint, states, keys, dict(meta, calls=meta["calls"] + [call]), history)
+        if checkpoint_w is not None:
+            save(checkpoint_w, states, keys, dict(meta, calls=meta["calls"] + [call]), history)
         call["checkpoint_s"] += time.perf_counter() - tc
-        if cfg.max_wall_s and time.perf_counter() - t0 >= cfg.max_wall_s:
+        if agree(bool(cfg.max_wall_s) and time.perf_counter() - t0 >= cfg.max_wall_s):
             stop = "wall_time"
             break
     verify_pending()
@@ -222,8 +229,8 @@ def run_portfolio(fitness_fn: Callable, spec: ParamSpec, cfg: CMAConfig, starts:
     call["sim_s_per_s"] = steady_sim / run_s if run_s > 0 else None
     meta["wall_s"] = wall0 + call["wall_s"]
     meta["calls"] = meta["calls"] + [call]
-    if checkpoint is not None:
-        save(checkpoint, states, keys, meta, history)
+    if checkpoint_w is not None:
+        save(checkpoint_w, states, keys, meta, history)
     out = [{k: v for k, v in m.items() if k not in ("pending", "local_best", "stall", "population")}
            for m in meta["islands"]]
     return PortfolioResult(out, np.asarray(history, np.float64).reshape(-1, len(PORTFOLIO_COLUMNS)),

@@ -48,7 +48,9 @@ def run_portfolio(config=None, out=None, *, sets=(), resume: bool = False, budge
     ``~/.cache/mjxgait/jax``, or the folder you set in ``JAX_COMPILATION_CACHE_DIR`` / jax's
     ``jax_compilation_cache_dir``), so what one run compiled the next one reuses; False
     changes no process setting (a cache you set up yourself is still used).
-    Raises ConfigError for a config or resume that cannot run."""
+    Raises ConfigError for a config or resume that cannot run. In a run of several processes
+    (:mod:`mjxgait.search.distributed`) the islands split over the devices of all of them,
+    every process returns the same result and only process 0 writes ``out``."""
     if cache:
         use_compile_cache()
     from mjxgait.cli.progress import Progress
@@ -58,6 +60,7 @@ def run_portfolio(config=None, out=None, *, sets=(), resume: bool = False, budge
     from mjxgait.scenario.portfolio_problem import build_portfolio
     from mjxgait.scenario.runs import cma_config
     from mjxgait.search.checkpoint import CheckpointError
+    from mjxgait.search.distributed import check_same, is_leader
     from mjxgait.search.portfolio import run_portfolio as drive
 
     t0 = time.perf_counter()
@@ -70,13 +73,15 @@ def run_portfolio(config=None, out=None, *, sets=(), resume: bool = False, budge
     else:
         cfg = resolve_config(config, sets, over)
     cma = cma_config(cfg, restart_mode="same")
+    # several processes (mjxgait.search.distributed): the same run everywhere, process 0 writes
+    check_same(to_toml(cfg) + f"\nresume = {bool(resume)}")
     ex = build_experiment(cfg)
     pp = build_portfolio(ex, load=load_params)
     K, S = len(pp.starts), len(pp.scenario_names)
     say(f"{cfg.name}: {K} islands x population {cma.population} x {S} scenarios = "
         f"{K * cma.population * S} rollouts of {cfg.duration_s:g} s per generation, {ex.spec.n_free} free "
         f"parameters -> {out if out is not None else '(no run folder)'}")
-    if out is not None:
+    if out is not None and is_leader():
         out.mkdir(parents=True, exist_ok=True)
         if not resume:
             (out / "config.toml").write_text(to_toml(cfg))
@@ -101,7 +106,7 @@ def run_portfolio(config=None, out=None, *, sets=(), resume: bool = False, budge
                  params=None if m["best_theta"] is None else ex.spec.to_dict(np.asarray(m["best_theta"], np.float32)))
             for m in res.islands]
     summary = make_summary(cfg, cma, pp, res, time.perf_counter() - t0)
-    if out is not None:
+    if out is not None and is_leader():
         write_files(out, res, pp, best, summary)
     return PortfolioRun(res, summary, best, out)
 

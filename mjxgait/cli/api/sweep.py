@@ -28,7 +28,10 @@ class SweepResult(NamedTuple):
     ``best_gait`` from the best's summary); ``search``: the
     :class:`~mjxgait.search.driver.CMAResult`; ``evaluation``: the
     :func:`~mjxgait.output.report.evaluate_one` dict of the best; ``best_summary``: the best
-    gait's summary.json (``best/``); ``out``: the run folder or None."""
+    gait's summary.json (``best/``); ``out``: the run folder or None. In a run of several
+    processes (:mod:`mjxgait.search.distributed`) only process 0 refines, evaluates and
+    writes; the others return after the search, with the search's best, a ``summary`` that
+    says so, empty ``evaluation`` and ``best_summary``, and ``out`` None."""
 
     best_theta: np.ndarray
     best_params: dict
@@ -65,6 +68,7 @@ def run_sweep(config=None, out=None, *, sets=(), resume: bool = False, progress:
     from mjxgait.scenario.experiment import build_experiment
     from mjxgait.scenario.runs import cma_config, search_start
     from mjxgait.search.checkpoint import CheckpointError, read_checkpoint_meta
+    from mjxgait.search.distributed import check_same, is_leader
 
     t0 = time.perf_counter()
     say = say or Progress(quiet=not progress)
@@ -90,17 +94,19 @@ def run_sweep(config=None, out=None, *, sets=(), resume: bool = False, progress:
     if resume and saved.get("config") != cma.fingerprint():
         raise ConfigError(f"--resume {out}: the checkpoint was written with other optimizer settings "
                           f"({saved.get('config')}); only generations, target, chunk and devices may change")
+    # several processes (mjxgait.search.distributed): the same run everywhere, process 0 writes
+    check_same(to_toml(cfg) + f"\nresume = {bool(resume)}, generation {saved['generation'] if resume else 0}")
     ex = build_experiment(cfg)
     theta0 = search_start(ex, load=load_params)
-    if out is not None:
+    if out is not None and is_leader():
         out.mkdir(parents=True, exist_ok=True)
         (out / "config.toml").write_text(to_toml(cfg))
     try:
-        return _run(ex, cma, out, resume, progress, video, say, theta0, t0)
-    except KeyboardInterrupt as e:
+        return _run(ex, cma, out, resume, progress and is_leader(), video, say, theta0, t0)
+    except BaseException as e:
         if out is not None and (out / "checkpoint.npz").is_file():
             e.run_dir = out          # cli.run_main prints "continue with --resume <out>"
-        elif out is not None:
+        elif out is not None and isinstance(e, KeyboardInterrupt):
             say(f"interrupted before the first checkpoint: nothing to resume in {out}")
         raise
 
@@ -116,6 +122,7 @@ def _run(ex, cma, out, resume, progress, video, say, theta0, t0) -> SweepResult:
     from mjxgait.output.report import clean_json, evaluate_one, write_outputs
     from mjxgait.scenario.runs import maybe_refine, search
     from mjxgait.search.checkpoint import HISTORY_COLUMNS, CheckpointError
+    from mjxgait.search.distributed import is_leader
 
     cfg = ex.cfg
     n_dev = len(cma.resolve_devices())
@@ -126,6 +133,10 @@ def _run(ex, cma, out, resume, progress, video, say, theta0, t0) -> SweepResult:
         res = search(ex, cma, out_dir=out, resume=resume, progress=progress_bar(progress, say), theta0=theta0)
     except CheckpointError as e:
         raise ConfigError(str(e)) from None
+    if not is_leader():      # several processes: the search was the shared work; process 0 does the rest
+        theta = np.asarray(res.best_theta)
+        return SweepResult(theta, ex.spec.to_dict(theta), res.best_fitness, res.history,
+                           {"process": "not 0: the run's files and summary are process 0's"}, res, {}, {}, None)
     theta, refine_info = maybe_refine(ex, np.asarray(res.best_theta), progress=progress, say=say)
     say("evaluating the best parameters in full (-> best/)")
     ev = evaluate_one(ex, theta, say=say, compile_step=rollout_compiler(ex, say))
