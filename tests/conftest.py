@@ -88,6 +88,17 @@ def rerun_at_default_xla(request) -> bool:
     return True
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_programs():
+    """After each test file, drop jax's in-memory compiled programs (the persistent cache on
+    disk keeps them). One worker process compiles thousands of programs over a whole suite;
+    three suite runs on a 2-core CPU each had one worker crash with SIGSEGV inside XLA's
+    compile or serialisation of a tiny program late in the run (2026-12-24), while the same
+    tests passed alone, so the worker no longer keeps every program it ever compiled."""
+    yield
+    jax.clear_caches()
+
+
 @pytest.fixture(scope="session")
 def gait2d():
     """The planar 18-muscle model, loaded once per test session."""
@@ -98,7 +109,7 @@ def gait2d():
 # The longest test files first (measured on a 2-core CPU, cold cache): with
 # ``-n 2 --dist loadfile`` each worker takes the next file in collection order, so starting
 # the long ones first leaves no long file for the end, when the other worker sits idle.
-HEAVY_FIRST = ("test_shipped_params.py", "test_notebooks.py", "test_smoke_configs.py", "test_refine_defaults.py",
+HEAVY_FIRST = ("test_multiprocess.py", "test_shipped_params.py", "test_notebooks.py", "test_smoke_configs.py", "test_refine_defaults.py",
                "test_architectures_in_rollout.py",
                "test_sim.py", "test_cli.py", "test_muscle_rollout.py",
                "test_controller.py", "test_bench_stages.py", "test_robust.py", "test_fidelity.py",

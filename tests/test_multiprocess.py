@@ -16,8 +16,10 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -38,11 +40,16 @@ def _port() -> int:
         return s.getsockname()[1]
 
 
+#: The processes' own compilation cache, apart from the suite's (``tests/conftest.py``): what
+#: they compile stays out of the folder the test workers read and write at the same time.
+CACHE = Path(tempfile.gettempdir()) / f"mjxgait-multiprocess-cache-{os.getuid()}"
+
+
 def _env(devices: int, process: int | None = None, n: int = 2, port: int | None = None) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_PROCESS") and
            k not in ("JAX_COORDINATOR_ADDRESS", "JAX_NUM_PROCESSES")}
     flags = " ".join(f for f in env.get("XLA_FLAGS", "").split() if "device_count" not in f)
-    env.update(JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1",
+    env.update(JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1", JAX_COMPILATION_CACHE_DIR=str(CACHE),
                XLA_FLAGS=f"{flags} --xla_force_host_platform_device_count={devices}".strip())
     if process is not None:
         env.update(JAX_COORDINATOR_ADDRESS=f"127.0.0.1:{port}", JAX_NUM_PROCESSES=str(n), JAX_PROCESS_ID=str(process))
@@ -53,7 +60,8 @@ def pair(cmds: list[list[str]], cwd, timeout: float = RUN_S) -> list[subprocess.
     """Run ``cmds[k]`` as process k of ``len(cmds)`` (2 devices each); all are killed on timeout."""
     port = _port()
     procs = [subprocess.Popen([sys.executable, *c], env=_env(2, k, len(cmds), port), cwd=cwd, text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE) for k, c in enumerate(cmds)]
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_nice)
+             for k, c in enumerate(cmds)]
     return [_finish(p, timeout) for p in procs]
 
 
@@ -67,9 +75,14 @@ def _finish(p: subprocess.Popen, timeout: float) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(p.args, p.returncode, out, err)
 
 
+def _nice():
+    """Run the spawned processes at a lower priority (in CI the other test worker shares the cores)."""
+    os.nice(10)
+
+
 def one(cmd: list[str], cwd, devices: int) -> subprocess.CompletedProcess:
     p = subprocess.run([sys.executable, *cmd], env=_env(devices), cwd=cwd, text=True, capture_output=True,
-                       timeout=RUN_S)
+                       timeout=RUN_S, preexec_fn=_nice)
     assert p.returncode == 0, p.stderr[-3000:]
     return p
 
@@ -167,7 +180,7 @@ def sweeps(tmp_path_factory):
     for cmd in (_sweep("--set", "optimizer.generations=2", "--out", "chained"),
                 ["-m", "mjxgait.sweep", "--resume", "chained", *g3]):
         p = subprocess.run([sys.executable, *cmd, "--processes", "2"], env=_env(2), cwd=d, text=True,
-                           capture_output=True, timeout=RUN_S)
+                           capture_output=True, timeout=RUN_S, preexec_fn=_nice)
         assert p.returncode == 0, p.stderr[-3000:]
         assert not error_lines(p.stderr)
     return d
@@ -197,7 +210,7 @@ def test_portfolio_islands_over_two_processes(tmp_path):
     one([*args, "--out", "one"], tmp_path, 1)
     env = _env(1)
     p = subprocess.run([sys.executable, *args, "--out", "two", "--processes", "2"], env=env, cwd=tmp_path,
-                       text=True, capture_output=True, timeout=RUN_S)
+                       text=True, capture_output=True, timeout=RUN_S, preexec_fn=_nice)
     assert p.returncode == 0, p.stderr[-3000:]
     a, b = (json.loads((tmp_path / r / "best_params.json").read_text()) for r in ("one", "two"))
     assert a == b and all(i["params"] is not None for i in a["islands"])
@@ -218,7 +231,7 @@ def test_a_dead_process_ends_the_other_with_one_error_line(tmp_path, victim):
     port = _port()
     long = ["--set", "optimizer.generations=10000", "--set", "optimizer.checkpoint_every=1"]
     procs = [subprocess.Popen([sys.executable, *_sweep(*long, "--out", out)], env=_env(2, k, 2, port), cwd=tmp_path,
-                              text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                              text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_nice)
              for k, out in enumerate(("run", "elsewhere"))]
     hist = tmp_path / "run" / "history.csv"
     t0 = time.monotonic()
@@ -247,7 +260,7 @@ def test_a_dead_process_ends_the_other_with_one_error_line(tmp_path, victim):
     before = _history(tmp_path / "run")[:done + 1]
     p = subprocess.run([sys.executable, "-m", "mjxgait.sweep", "--resume", "run", "--set",
                         f"optimizer.generations={done + 1}", "--processes", "2"], env=_env(2), cwd=tmp_path,
-                       text=True, capture_output=True, timeout=RUN_S)
+                       text=True, capture_output=True, timeout=RUN_S, preexec_fn=_nice)
     assert p.returncode == 0, p.stderr[-3000:]
     after = _history(tmp_path / "run")
     assert len(after) == done + 2 and after[:done + 1] == before
