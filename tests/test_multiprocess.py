@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -30,6 +31,9 @@ from mjxgait.search.distributed import HEARTBEAT_S
 #: timeout plus start-up slack (it usually fails at once, in its next collective).
 EXIT_WITHIN_S = HEARTBEAT_S + 40
 RUN_S = 600                      # any one process: its timeout
+#: The spawned processes run at a lower priority: in CI the other test worker shares the cores
+#: (``nice`` execs the command, so a process's pid is its Python's).
+NICE = ["nice", "-n", "10"] if shutil.which("nice") else []
 TINY = ["--set", "duration_s=0.05", "--set", "optimizer.population=8", "--set", "objective.weights={effort=-1.0}",
         "--set", "output.figures=false", "--no-video"]
 
@@ -59,8 +63,8 @@ def _env(devices: int, process: int | None = None, n: int = 2, port: int | None 
 def pair(cmds: list[list[str]], cwd, timeout: float = RUN_S) -> list[subprocess.CompletedProcess]:
     """Run ``cmds[k]`` as process k of ``len(cmds)`` (2 devices each); all are killed on timeout."""
     port = _port()
-    procs = [subprocess.Popen([sys.executable, *c], env=_env(2, k, len(cmds), port), cwd=cwd, text=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_nice)
+    procs = [subprocess.Popen([*NICE, sys.executable, *c], env=_env(2, k, len(cmds), port), cwd=cwd, text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for k, c in enumerate(cmds)]
     return [_finish(p, timeout) for p in procs]
 
@@ -75,14 +79,9 @@ def _finish(p: subprocess.Popen, timeout: float) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(p.args, p.returncode, out, err)
 
 
-def _nice():
-    """Run the spawned processes at a lower priority (in CI the other test worker shares the cores)."""
-    os.nice(10)
-
-
 def one(cmd: list[str], cwd, devices: int) -> subprocess.CompletedProcess:
-    p = subprocess.run([sys.executable, *cmd], env=_env(devices), cwd=cwd, text=True, capture_output=True,
-                       timeout=RUN_S, preexec_fn=_nice)
+    p = subprocess.run([*NICE, sys.executable, *cmd], env=_env(devices), cwd=cwd, text=True, capture_output=True,
+                       timeout=RUN_S)
     assert p.returncode == 0, p.stderr[-3000:]
     return p
 
@@ -179,8 +178,8 @@ def sweeps(tmp_path_factory):
     one(["one_process.py", *_sets(TINY + g3)], d, 4)
     for cmd in (_sweep("--set", "optimizer.generations=2", "--out", "chained"),
                 ["-m", "mjxgait.sweep", "--resume", "chained", *g3]):
-        p = subprocess.run([sys.executable, *cmd, "--processes", "2"], env=_env(2), cwd=d, text=True,
-                           capture_output=True, timeout=RUN_S, preexec_fn=_nice)
+        p = subprocess.run([*NICE, sys.executable, *cmd, "--processes", "2"], env=_env(2), cwd=d, text=True,
+                           capture_output=True, timeout=RUN_S)
         assert p.returncode == 0, p.stderr[-3000:]
         assert not error_lines(p.stderr)
     return d
@@ -209,8 +208,8 @@ def test_portfolio_islands_over_two_processes(tmp_path):
             "--set", "optimizer.verify_every=1"]
     one([*args, "--out", "one"], tmp_path, 1)
     env = _env(1)
-    p = subprocess.run([sys.executable, *args, "--out", "two", "--processes", "2"], env=env, cwd=tmp_path,
-                       text=True, capture_output=True, timeout=RUN_S, preexec_fn=_nice)
+    p = subprocess.run([*NICE, sys.executable, *args, "--out", "two", "--processes", "2"], env=env, cwd=tmp_path,
+                       text=True, capture_output=True, timeout=RUN_S)
     assert p.returncode == 0, p.stderr[-3000:]
     a, b = (json.loads((tmp_path / r / "best_params.json").read_text()) for r in ("one", "two"))
     assert a == b and all(i["params"] is not None for i in a["islands"])
@@ -230,8 +229,8 @@ def test_a_dead_process_ends_the_other_with_one_error_line(tmp_path, victim):
     from mjxgait.search.checkpoint import read_checkpoint_meta
     port = _port()
     long = ["--set", "optimizer.generations=10000", "--set", "optimizer.checkpoint_every=1"]
-    procs = [subprocess.Popen([sys.executable, *_sweep(*long, "--out", out)], env=_env(2, k, 2, port), cwd=tmp_path,
-                              text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_nice)
+    procs = [subprocess.Popen([*NICE, sys.executable, *_sweep(*long, "--out", out)], env=_env(2, k, 2, port), cwd=tmp_path,
+                              text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
              for k, out in enumerate(("run", "elsewhere"))]
     hist = tmp_path / "run" / "history.csv"
     t0 = time.monotonic()
@@ -258,9 +257,9 @@ def test_a_dead_process_ends_the_other_with_one_error_line(tmp_path, victim):
     if victim == 0:
         return                                    # the resume across processes: victim 1 (and `sweeps`)
     before = _history(tmp_path / "run")[:done + 1]
-    p = subprocess.run([sys.executable, "-m", "mjxgait.sweep", "--resume", "run", "--set",
+    p = subprocess.run([*NICE, sys.executable, "-m", "mjxgait.sweep", "--resume", "run", "--set",
                         f"optimizer.generations={done + 1}", "--processes", "2"], env=_env(2), cwd=tmp_path,
-                       text=True, capture_output=True, timeout=RUN_S, preexec_fn=_nice)
+                       text=True, capture_output=True, timeout=RUN_S)
     assert p.returncode == 0, p.stderr[-3000:]
     after = _history(tmp_path / "run")
     assert len(after) == done + 2 and after[:done + 1] == before
