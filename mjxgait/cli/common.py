@@ -243,15 +243,26 @@ def run_main(fn, argv=None) -> int:
     itself, so ``fn`` checks its input and sets the process up before jax is loaded."""
     from mjxgait.core.errors import ConfigWarning
     try:
-        with warnings.catch_warnings(), line_progress():
-            warnings.simplefilter("always", ConfigWarning)
-            warnings.showwarning = _warning_printer(warnings.showwarning)
-            return fn(argv) or 0
-    except BaseException as e:
-        from mjxgait.search import distributed
-        if isinstance(e, SystemExit) or not distributed.active():
-            return _one_process_error(e)
-        _end_distributed(e)
+        try:
+            with warnings.catch_warnings(), line_progress():
+                warnings.simplefilter("always", ConfigWarning)
+                warnings.showwarning = _warning_printer(warnings.showwarning)
+                return fn(argv) or 0
+        except BaseException as e:
+            from mjxgait.search import distributed
+            if not isinstance(e, SystemExit) and distributed.active():
+                _end_distributed(e)           # one of several processes: exits here
+            raise
+    except KeyboardInterrupt as e:
+        run_dir = getattr(e, "run_dir", None)      # set by the sweep once its folder exists
+        hint = f"; continue with --resume {run_dir}" if run_dir is not None else ""
+        print(f"[mjxgait] interrupted{hint}", file=sys.stderr)
+        return 130
+    except Exception as e:
+        if not isinstance(e, _user_errors()):
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
 
 def _end_distributed(e: BaseException):
@@ -276,19 +287,3 @@ def _end_distributed(e: BaseException):
     print(f"error: {msg}{hint}", file=sys.stderr, flush=True)
     sys.stdout.flush()
     os._exit(code)
-
-
-def _one_process_error(e: BaseException) -> int:
-    """The exits of :func:`run_main` in a process of its own."""
-    try:
-        raise e
-    except KeyboardInterrupt as e:
-        run_dir = getattr(e, "run_dir", None)      # set by the sweep once its folder exists
-        hint = f"; continue with --resume {run_dir}" if run_dir is not None else ""
-        print(f"[mjxgait] interrupted{hint}", file=sys.stderr)
-        return 130
-    except Exception as e:
-        if not isinstance(e, _user_errors()):
-            raise
-        print(f"error: {e}", file=sys.stderr)
-        return 2
